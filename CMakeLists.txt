@@ -1,0 +1,50 @@
+# SPDX-License-Identifier: Apache-2.0
+cmake_minimum_required(VERSION 3.25)
+project(diverlink VERSION 0.1.0 DESCRIPTION "Diver following and gesture instructions for underwater robots" LANGUAGES CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(DIVERLINK_BUILD_TESTS "Build the tests" ON)
+option(DIVERLINK_BUILD_BENCHMARKS "Build the benchmarks" ON)
+option(DIVERLINK_WERROR "Treat warnings as errors" OFF)
+
+find_package(Threads REQUIRED)
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
+find_package(absl CONFIG REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+
+# Warnings for the project's own code (generated code and system headers are
+# exempt: they are compiled as SYSTEM includes).
+add_library(diverlink_warnings INTERFACE)
+target_compile_options(diverlink_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
+                       -Wnon-virtual-dtor -Wold-style-cast -Wcast-align -Woverloaded-virtual)
+if(DIVERLINK_WERROR)
+  target_compile_options(diverlink_warnings INTERFACE -Werror)
+endif()
+
+include(cmake/DiverlinkProto.cmake)
+
+add_subdirectory(proto)
+add_subdirectory(fsm)
+add_subdirectory(perception)
+add_subdirectory(server)
+add_subdirectory(client)
+
+if(DIVERLINK_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest CONFIG REQUIRED)
+  add_subdirectory(tests)
+endif()
+if(DIVERLINK_BUILD_BENCHMARKS)
+  find_package(benchmark CONFIG REQUIRED)
+  add_subdirectory(bench)
+endif()
+
+install(DIRECTORY config/ DESTINATION ${CMAKE_INSTALL_PREFIX}/share/diverlink/config)
