@@ -14,3 +14,4 @@ endfunction()
 
 diverlink_test(grammar_test grammar_test.cc diverlink_fsm)
 diverlink_test(decoder_test decoder_test.cc diverlink_fsm)
+diverlink_test(image_decoder_test image_decoder_test.cc diverlink_perception)

@@ -1,0 +1,17 @@
+# SPDX-License-Identifier: Apache-2.0
+# diverlinkd: adapts perception/ and fsm/ to the gRPC API.
+diverlink_proto_library(diverlink_server_config_proto PROTOS server/config.proto PROTO_ROOT ${PROJECT_SOURCE_DIR})
+
+add_library(diverlink_server STATIC
+  convert.cc log.cc options.cc server.cc service.cc session.cc session_registry.cc watch_queue.cc)
+target_include_directories(diverlink_server PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(diverlink_server
+  PUBLIC diverlink_api_proto diverlink_fsm diverlink_perception gRPC::grpc++
+         absl::synchronization absl::time absl::status absl::statusor
+  PRIVATE diverlink_server_config_proto gRPC::grpc++_reflection absl::flat_hash_set absl::strings absl::str_format
+          diverlink_warnings)
+
+add_executable(diverlinkd main.cc)
+target_link_libraries(diverlinkd PRIVATE diverlink_server absl::flags absl::flags_parse absl::flat_hash_set
+                      absl::flags_reflection absl::flags_usage diverlink_warnings)
+install(TARGETS diverlinkd RUNTIME DESTINATION bin)

@@ -1,0 +1,45 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// Conversions between the API messages (diverlink.v1) and the domain types
+// of fsm/ and perception/, which know nothing of protobuf's API types.
+
+#ifndef DIVERLINK_SERVER_CONVERT_H_
+#define DIVERLINK_SERVER_CONVERT_H_
+
+#include <optional>
+
+#include "absl/status/statusor.h"
+#include "absl/time/time.h"
+#include "diverlink/v1/diverlink.pb.h"
+#include "fsm/decoder.h"
+#include "google/protobuf/duration.pb.h"
+#include "google/protobuf/timestamp.pb.h"
+#include "grpcpp/support/status.h"
+#include "perception/image_decoder.h"
+
+namespace diverlink::server {
+
+absl::Time FromProto(const google::protobuf::Timestamp& t);
+absl::Duration FromProto(const google::protobuf::Duration& d);
+void ToProto(absl::Time t, google::protobuf::Timestamp& out);
+void ToProto(absl::Duration d, google::protobuf::Duration& out);
+
+// The decoder's observation for a client token: nullopt when a hand is
+// unseen (GESTURE_UNSPECIFIED). INVALID_ARGUMENT for a value outside the
+// Gesture enum.
+absl::StatusOr<std::optional<fsm::GesturePair>> ToObservation(const v1::GestureToken& token);
+v1::Gesture ToProto(fsm::Gesture g);
+
+void ToProto(const fsm::Grammar& grammar, int token, v1::InstructionToken& out);
+void ToProto(const fsm::Instruction& in, const fsm::Grammar& grammar, uint64_t sequence,
+             v1::Instruction& out);
+
+// The image as perception's view over the message bytes (no copy).
+// INVALID_ARGUMENT for an unknown encoding.
+absl::StatusOr<perception::EncodedImage> ToEncodedImage(const v1::Image& image);
+
+grpc::Status ToGrpc(const absl::Status& status);
+
+}  // namespace diverlink::server
+
+#endif  // DIVERLINK_SERVER_CONVERT_H_

@@ -1,0 +1,137 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// diverlinkd: the diverlink perception server.
+//
+//   diverlinkd [--config=FILE] [--listen=ADDR,...] [--grammar=NAME=PATH,...] ...
+//
+// Settings come from the built-in defaults, then the config file, then
+// flags. SIGINT or SIGTERM shuts down gracefully.
+
+#include <signal.h>
+
+#include <cstdio>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "absl/container/flat_hash_set.h"
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/strip.h"
+#include "absl/strings/str_split.h"
+#include "server/log.h"
+#include "server/server.h"
+
+ABSL_FLAG(std::string, config, "", "Config file (protobuf text, schema server/config.proto).");
+ABSL_FLAG(std::vector<std::string>, listen, {"127.0.0.1:50051"},
+          "Comma-separated listen addresses: host:port or unix:/path. Port 0 picks a free port.");
+ABSL_FLAG(std::vector<std::string>, grammar, {},
+          "Comma-separated NAME=PATH grammar files to load besides the built-ins.");
+ABSL_FLAG(std::string, default_grammar, "default", "Grammar of sessions that name none.");
+ABSL_FLAG(int, hold_frames, 10, "Frames a token must be held before it is accepted.");
+ABSL_FLAG(absl::Duration, abandon_timeout, absl::Seconds(30),
+          "A partial instruction idle this long is abandoned.");
+ABSL_FLAG(int, max_sessions, 64, "Live sessions at most.");
+ABSL_FLAG(absl::Duration, session_ttl, absl::Seconds(60),
+          "A detached session is freed after this long.");
+ABSL_FLAG(int64_t, max_frame_bytes, 8 << 20, "Largest encoded image per frame, in bytes.");
+ABSL_FLAG(absl::Duration, shutdown_grace, absl::Seconds(5),
+          "On SIGINT/SIGTERM, streams get this long to finish.");
+ABSL_FLAG(std::string, port_file, "",
+          "Write the first bound address's port to this file once serving (for scripts).");
+
+namespace diverlink::server {
+
+// Flags given on the command line; only those override the config file.
+// (This abseil version keeps CommandLineFlag::IsSpecifiedOnCommandLine
+// private.)
+absl::flat_hash_set<std::string>& GivenFlags() {
+  static auto* given = new absl::flat_hash_set<std::string>();
+  return *given;
+}
+
+void RecordGivenFlags(int argc, char** argv) {
+  for (int i = 1; i < argc; ++i) {
+    absl::string_view arg = argv[i];
+    if (arg == "--") break;
+    if (!absl::ConsumePrefix(&arg, "--")) absl::ConsumePrefix(&arg, "-");
+    if (arg.size() == absl::string_view(argv[i]).size()) continue;  // Not a flag.
+    GivenFlags().insert(std::string(arg.substr(0, arg.find('='))));
+  }
+}
+
+bool Specified(const char* name) { return GivenFlags().contains(name); }
+
+absl::StatusOr<ServerOptions> OptionsFromFlags() {
+  ServerOptions options;
+  if (const std::string config = absl::GetFlag(FLAGS_config); !config.empty()) {
+    if (absl::Status s = ApplyConfigFile(config, options); !s.ok()) return s;
+  }
+  if (Specified("listen")) options.listen = absl::GetFlag(FLAGS_listen);
+  for (const std::string& entry : absl::GetFlag(FLAGS_grammar)) {
+    std::vector<std::string> parts = absl::StrSplit(entry, absl::MaxSplits('=', 1));
+    if (parts.size() != 2 || parts[0].empty() || parts[1].empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--grammar: \"", entry, "\" is not NAME=PATH"));
+    }
+    options.grammars.push_back({parts[0], parts[1]});
+  }
+  if (Specified("default_grammar")) options.default_grammar = absl::GetFlag(FLAGS_default_grammar);
+  if (Specified("hold_frames")) options.hold_frames = absl::GetFlag(FLAGS_hold_frames);
+  if (Specified("abandon_timeout")) options.abandon_timeout = absl::GetFlag(FLAGS_abandon_timeout);
+  if (Specified("max_sessions")) options.max_sessions = absl::GetFlag(FLAGS_max_sessions);
+  if (Specified("session_ttl")) options.session_ttl = absl::GetFlag(FLAGS_session_ttl);
+  if (Specified("max_frame_bytes")) options.max_frame_bytes = absl::GetFlag(FLAGS_max_frame_bytes);
+  if (Specified("shutdown_grace")) options.shutdown_grace = absl::GetFlag(FLAGS_shutdown_grace);
+  return options;
+}
+
+namespace {
+
+int Run() {
+  auto options = OptionsFromFlags();
+  if (!options.ok()) {
+    LOG_ERROR("diverlinkd: ", options.status().message());
+    return 2;
+  }
+  // Block the shutdown signals in every thread (gRPC's included) so that
+  // this thread alone receives them, with sigwait.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  auto server = DiverLinkServer::Start(*options);
+  if (!server.ok()) {
+    LOG_ERROR("diverlinkd: ", server.status().message());
+    return 1;
+  }
+  LOG_INFO("diverlinkd listening on ", absl::StrJoin((*server)->addresses(), ", "));
+  if (const std::string port_file = absl::GetFlag(FLAGS_port_file); !port_file.empty()) {
+    const std::string& first = (*server)->addresses().front();
+    std::ofstream(port_file) << first.substr(first.rfind(':') + 1) << "\n";
+  }
+  int received = 0;
+  sigwait(&signals, &received);
+  LOG_INFO("diverlinkd: received ", received == SIGINT ? "SIGINT" : "SIGTERM");
+  (*server)->Shutdown();
+  return 0;
+}
+
+}  // namespace
+
+int RunMain() { return Run(); }
+
+}  // namespace diverlink::server
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage(
+      "diverlinkd: the diverlink perception server.\n"
+      "Usage: diverlinkd [--config=FILE] [--listen=ADDR,...] [flags]");
+  diverlink::server::RecordGivenFlags(argc, argv);
+  absl::ParseCommandLine(argc, argv);
+  return diverlink::server::RunMain();
+}

@@ -1,0 +1,51 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// diverlinkd's settings: built-in defaults, overridden by a config file
+// (schema: server/config.proto), overridden by flags (server/main.cc).
+
+#ifndef DIVERLINK_SERVER_OPTIONS_H_
+#define DIVERLINK_SERVER_OPTIONS_H_
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/time/time.h"
+
+namespace diverlink::server {
+
+struct GrammarSource {
+  std::string name;
+  std::string path;
+};
+
+struct ServerOptions {
+  // "host:port" or "unix:/path". Port 0 picks a free port.
+  std::vector<std::string> listen = {"127.0.0.1:50051"};
+  // Grammar files loaded at start, besides the built-ins.
+  std::vector<GrammarSource> grammars;
+  std::string default_grammar = "default";
+  int hold_frames = 10;
+  absl::Duration abandon_timeout = absl::Seconds(30);
+  int max_sessions = 64;
+  absl::Duration session_ttl = absl::Seconds(60);
+  int64_t max_frame_bytes = 8 << 20;
+  int max_image_width = 4096;
+  int max_image_height = 4096;
+  int max_watchers_per_session = 8;
+  int watch_queue_size = 64;
+  absl::Duration shutdown_grace = absl::Seconds(5);
+};
+
+// Reads a config file over `options`: fields the file sets replace those in
+// `options`. INVALID_ARGUMENT with "path:line:column" for a malformed file
+// or an out-of-range value; NOT_FOUND when it cannot be read.
+absl::Status ApplyConfigFile(const std::string& path, ServerOptions& options);
+
+// Checks that every value is in range; INVALID_ARGUMENT naming the setting.
+absl::Status ValidateOptions(const ServerOptions& options);
+
+}  // namespace diverlink::server
+
+#endif  // DIVERLINK_SERVER_OPTIONS_H_

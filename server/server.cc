@@ -1,0 +1,152 @@
+// SPDX-License-Identifier: Apache-2.0
+
+#include "server/server.h"
+
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <utility>
+
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "fsm/builtin_grammars.h"
+#include "grpcpp/ext/proto_server_reflection_plugin.h"
+#include "grpcpp/health_check_service_interface.h"
+#include "grpcpp/security/server_credentials.h"
+#include "grpcpp/server_builder.h"
+#include "server/log.h"
+
+namespace diverlink::server {
+namespace {
+
+constexpr char kServiceName[] = "diverlink.v1.DiverLink";
+
+// A stale socket file from a previous run would make the bind fail.
+void RemoveStaleUnixSocket(const std::string& address) {
+  if (!absl::StartsWith(address, "unix:")) return;
+  std::string path = address.substr(5);
+  struct stat st;
+  if (::lstat(path.c_str(), &st) == 0 && S_ISSOCK(st.st_mode)) ::unlink(path.c_str());
+}
+
+bool IsLoopback(const std::string& address) {
+  return absl::StartsWith(address, "unix:") || absl::StartsWith(address, "127.") ||
+         absl::StartsWith(address, "localhost:") || absl::StartsWith(address, "[::1]:");
+}
+
+// "host:port" with the picked port in place of port 0.
+std::string WithPort(const std::string& address, int port) {
+  if (absl::StartsWith(address, "unix:")) return address;
+  const size_t colon = address.rfind(':');
+  return absl::StrCat(address.substr(0, colon), ":", port);
+}
+
+}  // namespace
+
+absl::StatusOr<SessionDefaults> LoadSessionDefaults(const ServerOptions& options) {
+  SessionDefaults d;
+  for (const std::string& name : fsm::BuiltinGrammarNames()) {
+    auto g = fsm::LoadBuiltinGrammar(name);
+    if (!g.ok()) return g.status();
+    d.grammars[name] = *std::move(g);
+  }
+  for (const GrammarSource& source : options.grammars) {
+    auto g = fsm::Grammar::LoadFile(source.path);
+    if (!g.ok()) return g.status();
+    d.grammars[source.name] = *std::move(g);
+  }
+  if (!d.grammars.contains(options.default_grammar)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("setting default_grammar: no grammar named \"", options.default_grammar, "\""));
+  }
+  d.default_grammar = options.default_grammar;
+  d.decoder.hold_frames = options.hold_frames;
+  d.decoder.abandon_timeout = options.abandon_timeout;
+  d.max_frame_bytes = options.max_frame_bytes;
+  d.image_limits.max_width = options.max_image_width;
+  d.image_limits.max_height = options.max_image_height;
+  d.max_watchers = options.max_watchers_per_session;
+  d.watch_queue_size = options.watch_queue_size;
+  return d;
+}
+
+DiverLinkServer::DiverLinkServer(const ServerOptions& options, SessionDefaults defaults)
+    : options_(options),
+      registry_(defaults, options.max_sessions, options.session_ttl),
+      service_(registry_, defaults) {}
+
+absl::StatusOr<std::unique_ptr<DiverLinkServer>> DiverLinkServer::Start(
+    const ServerOptions& options) {
+  if (absl::Status s = ValidateOptions(options); !s.ok()) return s;
+  auto defaults = LoadSessionDefaults(options);
+  if (!defaults.ok()) return defaults.status();
+
+  std::unique_ptr<DiverLinkServer> server(new DiverLinkServer(options, *std::move(defaults)));
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  // Frames up to max_frame_bytes get a per-frame error when too big; only a
+  // message far beyond it is refused by the transport (ending the stream).
+  const int64_t transport_limit = std::min<int64_t>(2 * options.max_frame_bytes + (1 << 20), INT32_MAX);
+  builder.SetMaxReceiveMessageSize(static_cast<int>(transport_limit));
+  std::vector<int> ports(options.listen.size(), 0);
+  for (size_t i = 0; i < options.listen.size(); ++i) {
+    const std::string& address = options.listen[i];
+    if (!IsLoopback(address)) {
+      LOG_WARNING("listening on ", address, " without TLS: anyone who reaches it can use it");
+    }
+    RemoveStaleUnixSocket(address);
+    builder.AddListeningPort(address, grpc::InsecureServerCredentials(), &ports[i]);
+  }
+  builder.RegisterService(&server->service_);
+  server->server_ = builder.BuildAndStart();
+  if (!server->server_) {
+    return absl::UnavailableError(absl::StrCat("cannot listen on ", absl::StrJoin(options.listen, ", ")));
+  }
+  for (size_t i = 0; i < options.listen.size(); ++i) {
+    if (ports[i] == 0) {
+      server->server_->Shutdown();
+      server->server_->Wait();
+      server->server_.reset();
+      return absl::UnavailableError(absl::StrCat("cannot listen on ", options.listen[i]));
+    }
+    server->addresses_.push_back(WithPort(options.listen[i], ports[i]));
+  }
+  grpc::HealthCheckServiceInterface* health = server->server_->GetHealthCheckService();
+  health->SetServingStatus(kServiceName, true);
+  health->SetServingStatus(true);
+  server->reaper_ = std::thread([s = server.get()] { s->ReapLoop(); });
+  return server;
+}
+
+void DiverLinkServer::ReapLoop() {
+  const absl::Duration period =
+      std::clamp(options_.session_ttl / 4, absl::Milliseconds(50), absl::Seconds(1));
+  while (!stop_reaper_.WaitForNotificationWithTimeout(period)) {
+    if (int freed = registry_.Reap(absl::Now()); freed > 0) {
+      LOG_INFO("freed ", freed, " expired session", freed == 1 ? "" : "s");
+    }
+  }
+}
+
+void DiverLinkServer::Shutdown() {
+  if (shut_down_ || !server_) return;
+  shut_down_ = true;
+  LOG_INFO("shutting down: streams have ", absl::FormatDuration(options_.shutdown_grace),
+           " to finish");
+  server_->GetHealthCheckService()->Shutdown();
+  service_.StartDraining();
+  server_->Shutdown(std::chrono::system_clock::now() +
+                    absl::ToChronoMilliseconds(options_.shutdown_grace));
+  server_->Wait();
+  stop_reaper_.Notify();
+  if (reaper_.joinable()) reaper_.join();
+  registry_.CloseAll();
+  LOG_INFO("stopped");
+}
+
+DiverLinkServer::~DiverLinkServer() { Shutdown(); }
+
+}  // namespace diverlink::server

@@ -1,0 +1,60 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// The diverlink.v1.DiverLink service: adapts the API to sessions (server/)
+// and the perception and fsm libraries. It parses requests, calls domain
+// code and fills replies; it holds no per-robot state itself.
+//
+// Thread-safe: gRPC calls it from many threads. Each stream runs in its own
+// handler thread (synchronous API), so a session's frames are processed in
+// order and sessions run in parallel.
+
+#ifndef DIVERLINK_SERVER_SERVICE_H_
+#define DIVERLINK_SERVER_SERVICE_H_
+
+#include <atomic>
+
+#include "diverlink/v1/diverlink.grpc.pb.h"
+#include "server/session_registry.h"
+
+namespace diverlink::server {
+
+class DiverLinkService final : public v1::DiverLink::Service {
+ public:
+  DiverLinkService(SessionRegistry& registry, SessionDefaults analysis_defaults);
+
+  // Asks every stream and watch to end after its current message; new
+  // streams are refused with UNAVAILABLE.
+  void StartDraining() { draining_.store(true); }
+
+  grpc::Status StreamSession(
+      grpc::ServerContext* context,
+      grpc::ServerReaderWriter<v1::StreamSessionResponse, v1::StreamSessionRequest>* stream)
+      override;
+  grpc::Status AnalyzeImage(grpc::ServerContext* context, const v1::AnalyzeImageRequest* request,
+                            v1::AnalyzeImageResponse* response) override;
+  grpc::Status ListSessions(grpc::ServerContext* context, const v1::ListSessionsRequest* request,
+                            v1::ListSessionsResponse* response) override;
+  grpc::Status GetSession(grpc::ServerContext* context, const v1::GetSessionRequest* request,
+                          v1::Session* response) override;
+  grpc::Status UpdateSession(grpc::ServerContext* context,
+                             const v1::UpdateSessionRequest* request,
+                             v1::Session* response) override;
+  grpc::Status ResetSession(grpc::ServerContext* context, const v1::ResetSessionRequest* request,
+                            v1::Session* response) override;
+  grpc::Status CloseSession(grpc::ServerContext* context, const v1::CloseSessionRequest* request,
+                            google::protobuf::Empty* response) override;
+  grpc::Status WatchSession(grpc::ServerContext* context, const v1::WatchSessionRequest* request,
+                            grpc::ServerWriter<v1::WatchSessionResponse>* writer) override;
+
+ private:
+  // The session a resource name ("sessions/{id}") names.
+  absl::StatusOr<std::shared_ptr<Session>> FindByName(const std::string& name);
+
+  SessionRegistry& registry_;
+  const SessionDefaults analysis_defaults_;
+  std::atomic<bool> draining_{false};
+};
+
+}  // namespace diverlink::server
+
+#endif  // DIVERLINK_SERVER_SERVICE_H_

@@ -1,0 +1,127 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// A robot session: the durable per-robot state that outlives any one stream
+// (instruction decoder, counters, recent instructions, watchers). A stream
+// borrows its session; a reconnecting robot finds it again by id.
+//
+// Thread-safe: a session's one stream, console RPCs and watchers may call it
+// concurrently; frames are processed one at a time, in the order given.
+
+#ifndef DIVERLINK_SERVER_SESSION_H_
+#define DIVERLINK_SERVER_SESSION_H_
+
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "diverlink/v1/diverlink.pb.h"
+#include "fsm/decoder.h"
+#include "perception/image_decoder.h"
+#include "server/watch_queue.h"
+
+namespace diverlink::server {
+
+// Server-wide defaults and limits every session starts from.
+struct SessionDefaults {
+  std::map<std::string, std::shared_ptr<const fsm::Grammar>> grammars;
+  std::string default_grammar = "default";
+  fsm::DecoderOptions decoder;
+  int64_t max_frame_bytes = 8 << 20;
+  perception::ImageLimits image_limits;
+  int max_watchers = 8;
+  int watch_queue_size = 64;
+};
+
+class Session {
+ public:
+  // Builds a session from a stream's open message. INVALID_ARGUMENT for a
+  // bad grammar or setting, NOT_FOUND for an unknown grammar name,
+  // UNIMPLEMENTED for a pipeline this server does not provide.
+  static absl::StatusOr<std::shared_ptr<Session>> Create(
+      std::string id, const v1::OpenSession& open, const SessionDefaults& defaults,
+      absl::Time now);
+
+  Session(const Session&) = delete;
+  Session& operator=(const Session&) = delete;
+  ~Session();
+
+  const std::string& id() const { return id_; }
+
+  // Processes one frame into `result` (cleared first). A bad frame gets a
+  // non-OK result status and changes no state. Watchers get a copy.
+  void ProcessFrame(const v1::Frame& frame, absl::Time received, v1::FrameResult& result);
+
+  // Attaches a stream; `cancel` ends it when another stream takes over or the
+  // session is closed. Returns a token for Detach, or ALREADY_EXISTS when a
+  // stream is attached and `take_over` is false.
+  absl::StatusOr<uint64_t> Attach(std::function<void()> cancel, bool take_over);
+  // Detaches the stream `token` (no-op when another stream took over).
+  void Detach(uint64_t token, absl::Time now, absl::Duration ttl);
+  // True when no stream is attached and the TTL has passed.
+  bool Expired(absl::Time now) const;
+  // Cancels the attached stream and ends every watch. Idempotent.
+  void Close();
+
+  // Drops any partial instruction; the next result reports DECODER_RESET.
+  void Reset();
+  // Applies the decoder settings of `update` named by `paths`.
+  absl::Status UpdateDecoder(const v1::DecoderConfig& update, const std::vector<std::string>& paths);
+
+  // Registers a watcher; RESOURCE_EXHAUSTED at the watcher cap.
+  absl::StatusOr<std::shared_ptr<WatchQueue>> AddWatcher();
+  void RemoveWatcher(const std::shared_ptr<WatchQueue>& watcher);
+
+  // A snapshot as the API resource.
+  void Snapshot(v1::Session& out) const;
+
+ private:
+  Session(std::string id, const v1::OpenSession& open, std::string grammar_name,
+          std::shared_ptr<const fsm::Grammar> grammar, fsm::DecoderOptions options,
+          const SessionDefaults& defaults, absl::Time now);
+
+  absl::Status CheckFrame(const v1::Frame& frame) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void FillDecoderState(v1::DecoderState& out) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void RecordFrameRate(absl::Time received) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+
+  const std::string id_;
+  const v1::RobotInfo robot_;
+  const v1::PipelineConfig pipelines_;
+  const std::string grammar_name_;
+  const int64_t max_frame_bytes_;
+  const perception::ImageLimits image_limits_;
+  const int max_watchers_;
+  const int watch_queue_size_;
+  const absl::Time create_time_;
+
+  mutable absl::Mutex mu_;
+  fsm::Decoder decoder_ ABSL_GUARDED_BY(mu_);
+  std::optional<uint64_t> last_sequence_ ABSL_GUARDED_BY(mu_);
+  absl::Time last_capture_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
+  absl::Time last_frame_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
+  std::string pending_reset_text_ ABSL_GUARDED_BY(mu_);
+  bool pending_reset_ ABSL_GUARDED_BY(mu_) = false;
+  std::deque<v1::Instruction> recent_instructions_ ABSL_GUARDED_BY(mu_);
+  std::deque<absl::Time> recent_frames_ ABSL_GUARDED_BY(mu_);
+  v1::SessionStats stats_ ABSL_GUARDED_BY(mu_);
+  absl::Duration latency_sum_ ABSL_GUARDED_BY(mu_);
+
+  uint64_t attached_token_ ABSL_GUARDED_BY(mu_) = 0;  // 0: detached.
+  uint64_t next_token_ ABSL_GUARDED_BY(mu_) = 1;
+  std::function<void()> cancel_stream_ ABSL_GUARDED_BY(mu_);
+  absl::Time expire_time_ ABSL_GUARDED_BY(mu_) = absl::InfiniteFuture();
+  bool closed_ ABSL_GUARDED_BY(mu_) = false;
+  std::vector<std::shared_ptr<WatchQueue>> watchers_ ABSL_GUARDED_BY(mu_);
+};
+
+}  // namespace diverlink::server
+
+#endif  // DIVERLINK_SERVER_SESSION_H_

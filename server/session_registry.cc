@@ -1,0 +1,143 @@
+// SPDX-License-Identifier: Apache-2.0
+
+#include "server/session_registry.h"
+
+#include <random>
+#include <utility>
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/escaping.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+
+namespace diverlink::server {
+
+bool IsValidSessionId(const std::string& id) {
+  if (id.empty() || id.size() > 128) return false;
+  for (char c : id) {
+    if (!absl::ascii_isalnum(static_cast<unsigned char>(c)) && c != '.' && c != '_' && c != '-') {
+      return false;
+    }
+  }
+  return true;
+}
+
+SessionRegistry::SessionRegistry(SessionDefaults defaults, int max_sessions, absl::Duration ttl)
+    : defaults_(std::move(defaults)), max_sessions_(max_sessions), ttl_(ttl) {}
+
+std::string SessionRegistry::NewId() {
+  // Unpredictable enough that a client cannot guess another robot's id, and
+  // unique within this server.
+  static thread_local std::mt19937_64 rng(std::random_device{}());
+  return absl::StrFormat("s-%016x-%d", rng(), ++id_counter_);
+}
+
+absl::StatusOr<SessionRegistry::Attachment> SessionRegistry::Open(const v1::OpenSession& open,
+                                                                  std::function<void()> cancel,
+                                                                  absl::Time now) {
+  if (!open.session_id().empty() && !IsValidSessionId(open.session_id())) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "open.session_id: \"", absl::CEscape(open.session_id().substr(0, 140)),
+        "\" is not 1-128 characters of [A-Za-z0-9._-]"));
+  }
+  std::vector<std::shared_ptr<Session>> freed;
+  absl::MutexLock lock(&mu_);
+  ReapLocked(now, freed);
+  std::string id = open.session_id();
+  if (!id.empty()) {
+    auto it = sessions_.find(id);
+    if (it != sessions_.end()) {
+      auto token = it->second->Attach(std::move(cancel), open.take_over());
+      if (!token.ok()) return token.status();
+      return Attachment{it->second, *token, /*resumed=*/true};
+    }
+  } else {
+    id = NewId();
+  }
+  if (static_cast<int>(sessions_.size()) >= max_sessions_) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat("the server has ", sessions_.size(), " live sessions (max_sessions ",
+                     max_sessions_, "); close one or wait for a detached one to expire"));
+  }
+  auto session = Session::Create(id, open, defaults_, now);
+  if (!session.ok()) return session.status();
+  auto token = (*session)->Attach(std::move(cancel), false);
+  if (!token.ok()) return token.status();
+  sessions_.emplace(id, *session);
+  return Attachment{*session, *token, /*resumed=*/false};
+}
+
+void SessionRegistry::Detach(const Attachment& attachment, absl::Time now) {
+  attachment.session->Detach(attachment.token, now, ttl_);
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionRegistry::Find(const std::string& id,
+                                                               absl::Time now) {
+  absl::MutexLock lock(&mu_);
+  auto it = sessions_.find(id);
+  if (it == sessions_.end() || it->second->Expired(now)) {
+    return absl::NotFoundError(absl::StrCat("no live session \"", id, "\""));
+  }
+  return it->second;
+}
+
+std::vector<std::shared_ptr<Session>> SessionRegistry::List(absl::Time now) {
+  std::vector<std::shared_ptr<Session>> out;
+  absl::MutexLock lock(&mu_);
+  for (const auto& [id, s] : sessions_) {
+    if (!s->Expired(now)) out.push_back(s);
+  }
+  return out;
+}
+
+absl::Status SessionRegistry::Close(const std::string& id) {
+  std::shared_ptr<Session> session;
+  {
+    absl::MutexLock lock(&mu_);
+    auto it = sessions_.find(id);
+    if (it == sessions_.end()) return absl::NotFoundError(absl::StrCat("no live session \"", id, "\""));
+    session = std::move(it->second);
+    sessions_.erase(it);
+  }
+  session->Close();
+  return absl::OkStatus();
+}
+
+void SessionRegistry::ReapLocked(absl::Time now, std::vector<std::shared_ptr<Session>>& freed) {
+  for (auto it = sessions_.begin(); it != sessions_.end();) {
+    if (it->second->Expired(now)) {
+      freed.push_back(std::move(it->second));
+      it = sessions_.erase(it);
+    } else {
+      ++it;
+    }
+  }
+}
+
+int SessionRegistry::Reap(absl::Time now) {
+  std::vector<std::shared_ptr<Session>> freed;
+  {
+    absl::MutexLock lock(&mu_);
+    ReapLocked(now, freed);
+  }
+  // Closing (and freeing, when no stream still holds it) happens outside the
+  // registry lock.
+  for (const auto& s : freed) s->Close();
+  return static_cast<int>(freed.size());
+}
+
+void SessionRegistry::CloseAll() {
+  std::map<std::string, std::shared_ptr<Session>> all;
+  {
+    absl::MutexLock lock(&mu_);
+    all.swap(sessions_);
+  }
+  for (const auto& [id, s] : all) s->Close();
+}
+
+size_t SessionRegistry::size() const {
+  absl::MutexLock lock(&mu_);
+  return sessions_.size();
+}
+
+}  // namespace diverlink::server
