@@ -1,0 +1,75 @@
+// SPDX-License-Identifier: Apache-2.0
+
+#include "client/session_stream.h"
+
+#include <chrono>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+
+namespace diverlink::client {
+
+absl::Status FromGrpc(const grpc::Status& status) {
+  return absl::Status(static_cast<absl::StatusCode>(status.error_code()), status.error_message());
+}
+
+absl::StatusOr<std::unique_ptr<SessionStream>> SessionStream::Open(v1::DiverLink::Stub& stub,
+                                                                   const v1::OpenSession& open,
+                                                                   absl::Duration deadline) {
+  std::unique_ptr<SessionStream> s(new SessionStream());
+  if (deadline != absl::InfiniteDuration()) {
+    s->context_.set_deadline(absl::ToChronoTime(absl::Now() + deadline));
+  }
+  s->stream_ = stub.StreamSession(&s->context_);
+  *s->request_.mutable_open() = open;
+  if (!s->stream_->Write(s->request_) || !s->stream_->Read(&s->response_)) {
+    absl::Status status = s->Finish();
+    return status.ok() ? absl::UnavailableError("stream closed before the session opened") : status;
+  }
+  if (!s->response_.has_opened()) {
+    return absl::InternalError("the server's first message was not `opened`");
+  }
+  s->opened_ = s->response_.opened();
+  return s;
+}
+
+SessionStream::~SessionStream() {
+  if (!finished_) {
+    context_.TryCancel();
+    Finish().IgnoreError();
+  }
+}
+
+bool SessionStream::Write(const v1::Frame& frame) {
+  *request_.mutable_frame() = frame;
+  return stream_->Write(request_);
+}
+
+bool SessionStream::Read(v1::FrameResult& result) {
+  v1::StreamSessionResponse response;
+  if (!stream_->Read(&response)) return false;
+  result = std::move(*response.mutable_result());
+  return true;
+}
+
+absl::StatusOr<v1::FrameResult> SessionStream::Send(const v1::Frame& frame) {
+  v1::FrameResult result;
+  if (!Write(frame) || !Read(result)) {
+    absl::Status status = Finish();
+    return status.ok() ? absl::UnavailableError("the server ended the stream") : status;
+  }
+  return result;
+}
+
+absl::Status SessionStream::Finish() {
+  if (finished_) return final_status_;
+  finished_ = true;
+  stream_->WritesDone();
+  while (stream_->Read(&response_)) {
+  }
+  final_status_ = FromGrpc(stream_->Finish());
+  return final_status_;
+}
+
+}  // namespace diverlink::client
