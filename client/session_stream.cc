@@ -34,12 +34,7 @@ absl::StatusOr<std::unique_ptr<SessionStream>> SessionStream::Open(v1::DiverLink
   return s;
 }
 
-SessionStream::~SessionStream() {
-  if (!finished_) {
-    context_.TryCancel();
-    Finish().IgnoreError();
-  }
-}
+SessionStream::~SessionStream() { Finish().IgnoreError(); }
 
 bool SessionStream::Write(const v1::Frame& frame) {
   *request_.mutable_frame() = frame;

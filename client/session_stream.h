@@ -28,6 +28,7 @@ class SessionStream {
 
   SessionStream(const SessionStream&) = delete;
   SessionStream& operator=(const SessionStream&) = delete;
+  // Ends the stream as Finish() does.
   ~SessionStream();
 
   const v1::SessionOpened& opened() const { return opened_; }

@@ -91,6 +91,9 @@ absl::StatusOr<std::unique_ptr<DiverLinkServer>> DiverLinkServer::Start(
   // message far beyond it is refused by the transport (ending the stream).
   const int64_t transport_limit = std::min<int64_t>(2 * options.max_frame_bytes + (1 << 20), INT32_MAX);
   builder.SetMaxReceiveMessageSize(static_cast<int>(transport_limit));
+  // Without this, a second server could bind the same port and steal half
+  // the connections.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   std::vector<int> ports(options.listen.size(), 0);
   for (size_t i = 0; i < options.listen.size(); ++i) {
     const std::string& address = options.listen[i];
@@ -138,8 +141,14 @@ void DiverLinkServer::Shutdown() {
            " to finish");
   server_->GetHealthCheckService()->Shutdown();
   service_.StartDraining();
-  server_->Shutdown(std::chrono::system_clock::now() +
-                    absl::ToChronoMilliseconds(options_.shutdown_grace));
+  // Streams end after their current frame; a stream whose robot sends
+  // nothing is cancelled when the grace period is over. (gRPC's own
+  // Shutdown deadline is not used for this: after a client-cancelled stream
+  // it waits the whole deadline even when no handler runs.)
+  if (!service_.WaitForStreamsToEnd(absl::Now() + options_.shutdown_grace)) {
+    LOG_WARNING("grace period over: cancelling the streams still open");
+  }
+  server_->Shutdown(std::chrono::system_clock::now());
   server_->Wait();
   stop_reaper_.Notify();
   if (reaper_.joinable()) reaper_.join();

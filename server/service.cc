@@ -25,12 +25,34 @@ grpc::Status Draining() {
 
 }  // namespace
 
+class DiverLinkService::StreamScope {
+ public:
+  explicit StreamScope(DiverLinkService& service) : service_(service) {
+    absl::MutexLock lock(&service_.mu_);
+    ++service_.active_streams_;
+  }
+  ~StreamScope() {
+    absl::MutexLock lock(&service_.mu_);
+    --service_.active_streams_;
+  }
+
+ private:
+  DiverLinkService& service_;
+};
+
+bool DiverLinkService::WaitForStreamsToEnd(absl::Time deadline) {
+  absl::MutexLock lock(&mu_);
+  auto none = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return active_streams_ == 0; };
+  return mu_.AwaitWithDeadline(absl::Condition(&none), deadline);
+}
+
 DiverLinkService::DiverLinkService(SessionRegistry& registry, SessionDefaults analysis_defaults)
     : registry_(registry), analysis_defaults_(std::move(analysis_defaults)) {}
 
 grpc::Status DiverLinkService::StreamSession(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<v1::StreamSessionResponse, v1::StreamSessionRequest>* stream) {
+  StreamScope scope(*this);
   if (draining_.load()) return Draining();
   v1::StreamSessionRequest request;
   if (!stream->Read(&request)) return grpc::Status::OK;  // Client left before opening.
@@ -190,6 +212,7 @@ grpc::Status DiverLinkService::CloseSession(grpc::ServerContext* context,
 grpc::Status DiverLinkService::WatchSession(grpc::ServerContext* context,
                                             const v1::WatchSessionRequest* request,
                                             grpc::ServerWriter<v1::WatchSessionResponse>* writer) {
+  StreamScope scope(*this);
   if (draining_.load()) return Draining();
   auto session = FindByName(request->name());
   if (!session.ok()) return ToGrpc(session.status());

@@ -13,6 +13,8 @@
 
 #include <atomic>
 
+#include "absl/synchronization/mutex.h"
+
 #include "diverlink/v1/diverlink.grpc.pb.h"
 #include "server/session_registry.h"
 
@@ -25,6 +27,10 @@ class DiverLinkService final : public v1::DiverLink::Service {
   // Asks every stream and watch to end after its current message; new
   // streams are refused with UNAVAILABLE.
   void StartDraining() { draining_.store(true); }
+
+  // Waits until no stream or watch handler runs, or until `deadline`;
+  // returns whether none runs.
+  bool WaitForStreamsToEnd(absl::Time deadline);
 
   grpc::Status StreamSession(
       grpc::ServerContext* context,
@@ -50,9 +56,14 @@ class DiverLinkService final : public v1::DiverLink::Service {
   // The session a resource name ("sessions/{id}") names.
   absl::StatusOr<std::shared_ptr<Session>> FindByName(const std::string& name);
 
+  // Counts a streaming handler while it runs.
+  class StreamScope;
+
   SessionRegistry& registry_;
   const SessionDefaults analysis_defaults_;
   std::atomic<bool> draining_{false};
+  absl::Mutex mu_;
+  int active_streams_ ABSL_GUARDED_BY(mu_) = 0;
 };
 
 }  // namespace diverlink::server

@@ -15,3 +15,25 @@ endfunction()
 diverlink_test(grammar_test grammar_test.cc diverlink_fsm)
 diverlink_test(decoder_test decoder_test.cc diverlink_fsm)
 diverlink_test(image_decoder_test image_decoder_test.cc diverlink_perception)
+
+# Support for tests that run the real server: test-only copies of the
+# health and reflection protos, and a harness that runs diverlinkd.
+diverlink_proto_library(diverlink_test_grpc_proto
+  PROTOS grpc/health/v1/health.proto grpc/reflection/v1alpha/reflection.proto GRPC
+  PROTO_ROOT ${CMAKE_CURRENT_SOURCE_DIR}/proto)
+add_library(diverlink_test_support STATIC server_process.cc)
+target_include_directories(diverlink_test_support PUBLIC ${PROJECT_SOURCE_DIR})
+target_compile_definitions(diverlink_test_support PRIVATE DIVERLINK_BINARY_DIR="${PROJECT_BINARY_DIR}")
+target_link_libraries(diverlink_test_support PUBLIC absl::statusor absl::time PRIVATE absl::strings diverlink_warnings)
+
+diverlink_test(server_integration_test server_integration_test.cc
+  diverlink_test_support diverlink_client diverlink_test_grpc_proto ${OpenCV_LIBS})
+add_dependencies(server_integration_test diverlinkd)
+
+# The independent client: Debian's python3-grpcio, with stubs generated at
+# test time from the same .proto.
+add_test(NAME e2e_test
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/e2e/e2e_test.py
+                 --server=$<TARGET_FILE:diverlinkd>
+                 --proto_root=${PROJECT_SOURCE_DIR}/proto)
+set_tests_properties(e2e_test PROPERTIES TIMEOUT 180)

@@ -1,0 +1,830 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// The real diverlinkd on a loopback port, driven over gRPC: the six test
+// instructions, every bad input of the spine issue, session resume,
+// take-over, caps, expiry, watching, the console RPCs, health, reflection,
+// start-up errors and graceful shutdown.
+
+#include <fstream>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "client/scripted_session.h"
+#include "client/session_stream.h"
+#include "diverlink/v1/diverlink.grpc.pb.h"
+#include "gmock/gmock.h"
+#include "google/protobuf/util/time_util.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+#include "grpc/reflection/v1alpha/reflection.grpc.pb.h"
+#include "grpcpp/grpcpp.h"
+#include "gtest/gtest.h"
+#include "opencv2/imgcodecs.hpp"
+#include "opencv2/imgproc.hpp"
+#include "tests/server_process.h"
+
+namespace diverlink {
+namespace {
+
+using client::SessionStream;
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+using ::testing::IsEmpty;
+
+constexpr int kGrpcInvalidArgument = 3;
+
+void WriteFile(const std::string& path, const std::string& text) { std::ofstream(path) << text; }
+
+v1::GestureToken Pair(v1::Gesture l, v1::Gesture r) {
+  v1::GestureToken t;
+  t.set_left(l);
+  t.set_right(r);
+  return t;
+}
+
+// Frames that hold each token `hold` frames with one empty frame before it.
+class FrameMaker {
+ public:
+  explicit FrameMaker(uint64_t first_sequence = 1) : sequence_(first_sequence) {}
+  v1::Frame Next(const v1::GestureToken* token) {
+    v1::Frame f;
+    f.set_sequence(sequence_++);
+    *f.mutable_capture_time() = google::protobuf::util::TimeUtil::MillisecondsToTimestamp(
+        1'800'000'000'000 + static_cast<int64_t>(sequence_) * 100);
+    if (token) *f.mutable_client_token() = *token;
+    return f;
+  }
+  std::vector<v1::Frame> Sign(const std::vector<v1::GestureToken>& tokens, int hold) {
+    std::vector<v1::Frame> out;
+    for (const v1::GestureToken& t : tokens) {
+      out.push_back(Next(nullptr));
+      for (int i = 0; i < hold; ++i) out.push_back(Next(&t));
+    }
+    return out;
+  }
+  uint64_t next_sequence() const { return sequence_; }
+
+ private:
+  uint64_t sequence_;
+};
+
+const v1::GestureToken kStop = Pair(v1::GESTURE_ZERO, v1::GESTURE_ZERO);
+const v1::GestureToken kHover = Pair(v1::GESTURE_FIVE, v1::GESTURE_FIVE);
+const v1::GestureToken kNum5 = Pair(v1::GESTURE_OK, v1::GESTURE_FIVE);
+const v1::GestureToken kGo = Pair(v1::GESTURE_OK, v1::GESTURE_OK);
+
+std::string Jpeg(int width, int height) {
+  cv::Mat img(height, width, CV_8UC3);
+  cv::randu(img, 0, 255);
+  cv::GaussianBlur(img, img, cv::Size(5, 5), 2);
+  std::vector<uchar> buf;
+  cv::imencode(".jpg", img, buf);
+  return std::string(buf.begin(), buf.end());
+}
+
+std::string Png(int width, int height) {
+  cv::Mat img(height, width, CV_8UC1, cv::Scalar(90));
+  std::vector<uchar> buf;
+  cv::imencode(".png", img, buf);
+  return std::string(buf.begin(), buf.end());
+}
+
+class ServerTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new std::string(testing::MakeTempDir());
+    // A config file sets what has no flag, so the file path is tested too.
+    WriteFile(*dir_ + "/diverlinkd.textproto",
+              "max_frame_bytes: 65536\n"
+              "watch_queue_size: 4\n"
+              "session_ttl { seconds: 30 }\n");
+    auto server = testing::ServerProcess::Start(
+        {"--config=" + *dir_ + "/diverlinkd.textproto", "--max_sessions=50"});
+    ASSERT_TRUE(server.ok()) << server.status();
+    server_ = server->release();
+  }
+  static void TearDownTestSuite() {
+    EXPECT_EQ(server_->Stop(), 0) << server_->Log();
+    delete server_;
+    delete dir_;
+  }
+
+  void SetUp() override {
+    channel_ = grpc::CreateChannel(server_->address(), grpc::InsecureChannelCredentials());
+    stub_ = v1::DiverLink::NewStub(channel_);
+  }
+
+  std::unique_ptr<SessionStream> Open(const std::string& id, int hold = 10, bool take_over = false) {
+    v1::OpenSession open;
+    open.set_session_id(id);
+    open.mutable_robot()->set_robot_id("aqua-test");
+    open.mutable_decoder()->set_hold_frames(static_cast<uint32_t>(hold));
+    open.set_take_over(take_over);
+    auto s = SessionStream::Open(*stub_, open, absl::Seconds(60));
+    EXPECT_TRUE(s.ok()) << s.status();
+    return s.ok() ? *std::move(s) : nullptr;
+  }
+
+  // Sends frames one by one; returns the instruction texts emitted.
+  std::vector<std::string> SendAll(SessionStream& s, const std::vector<v1::Frame>& frames) {
+    std::vector<std::string> texts;
+    for (const v1::Frame& f : frames) {
+      auto r = s.Send(f);
+      EXPECT_TRUE(r.ok()) << r.status();
+      if (!r.ok()) break;
+      EXPECT_EQ(r->sequence(), f.sequence());
+      EXPECT_EQ(r->status().code(), 0) << r->status().message();
+      if (r->has_instruction()) texts.push_back(r->instruction().text());
+    }
+    return texts;
+  }
+
+  grpc::Status GetSession(const std::string& id, v1::Session* out) {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(10)));
+    v1::GetSessionRequest req;
+    req.set_name("sessions/" + id);
+    return stub_->GetSession(&ctx, req, out);
+  }
+
+  static std::string* dir_;
+  static testing::ServerProcess* server_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::DiverLink::Stub> stub_;
+};
+
+std::string* ServerTest::dir_ = nullptr;
+testing::ServerProcess* ServerTest::server_ = nullptr;
+
+TEST_F(ServerTest, SixInstructionsComeBackStructuredAndInOrder) {
+  auto stream = Open("six");
+  ASSERT_NE(stream, nullptr);
+  EXPECT_FALSE(stream->opened().resumed());
+  EXPECT_EQ(stream->opened().session().name(), "sessions/six");
+  EXPECT_EQ(stream->opened().session().decoder_config().grammar_name(), "default");
+
+  client::ScriptOptions options;
+  const std::vector<v1::Frame> frames = client::ScriptFrames(client::SixTestInstructions(), options);
+  // Pipelined: all frames go out before results are read; each still gets
+  // exactly one result, in order.
+  std::thread writer([&] {
+    for (const v1::Frame& f : frames) ASSERT_TRUE(stream->Write(f));
+  });
+  std::vector<v1::Instruction> instructions;
+  for (const v1::Frame& f : frames) {
+    v1::FrameResult r;
+    ASSERT_TRUE(stream->Read(r));
+    ASSERT_EQ(r.sequence(), f.sequence());
+    ASSERT_EQ(r.status().code(), 0) << r.status().message();
+    if (r.has_instruction()) instructions.push_back(r.instruction());
+  }
+  writer.join();
+  EXPECT_TRUE(stream->Finish().ok());
+
+  std::vector<std::string> texts;
+  for (const auto& i : instructions) texts.push_back(i.text());
+  EXPECT_THAT(texts, ElementsAre("STOP HOVER 50s GO", "CONTD SNAP 20s GO",
+                                 "CONTD PARAM 3 DECREASE GO", "STOP EXEC 1 GO",
+                                 "STOP EXEC 2 AND SNAP GO", "STOP SNAP 50s AND FOLLOW GO"));
+  ASSERT_EQ(instructions.size(), 6u);
+  for (size_t i = 0; i < instructions.size(); ++i) {
+    EXPECT_EQ(instructions[i].instruction_id(), i + 1);
+  }
+  const v1::Instruction& hover = instructions[0];
+  EXPECT_EQ(hover.kind(), "STOP");
+  ASSERT_EQ(hover.clauses_size(), 1);
+  EXPECT_EQ(hover.clauses(0).task(), "HOVER");
+  EXPECT_EQ(hover.clauses(0).duration().seconds(), 50);
+  EXPECT_EQ(hover.tokens_size(), 4);
+  const v1::Instruction& param = instructions[2];
+  EXPECT_EQ(param.kind(), "CONTD");
+  EXPECT_EQ(param.clauses(0).parameter(), 3);
+  EXPECT_EQ(param.clauses(0).action(), "DECREASE");
+  const v1::Instruction& exec = instructions[4];
+  ASSERT_EQ(exec.clauses_size(), 2);
+  EXPECT_EQ(exec.clauses(0).argument_case(), v1::Clause::kProgram);
+  EXPECT_EQ(exec.clauses(0).program(), 2);
+  EXPECT_EQ(exec.clauses(1).task(), "SNAP");
+  EXPECT_FALSE(exec.clauses(1).has_duration());
+}
+
+TEST_F(ServerTest, BadFramesGetTheirErrorAndTheSessionCarriesOn) {
+  auto stream = Open("bad-frames", 3);
+  ASSERT_NE(stream, nullptr);
+  FrameMaker maker;
+  ASSERT_THAT(SendAll(*stream, maker.Sign({kStop}, 3)), IsEmpty());
+
+  // Two frames of HOVER, then bad frames, then the third HOVER frame: bad
+  // frames are not frames of anything, so the hold goes on.
+  ASSERT_THAT(SendAll(*stream, {maker.Next(&kHover), maker.Next(&kHover)}), IsEmpty());
+  struct Bad {
+    const char* what;
+    v1::Frame frame;
+    const char* message;
+  };
+  std::vector<Bad> bad;
+  {
+    v1::Frame f = maker.Next(&kHover);
+    f.mutable_client_token()->set_left(static_cast<v1::Gesture>(42));
+    bad.push_back({"unknown gesture", f, "unknown gesture 42"});
+  }
+  {
+    v1::Frame f = maker.Next(&kHover);
+    f.mutable_image()->set_encoding(v1::Image::JPEG);
+    f.mutable_image()->set_data("this is not a jpeg at all");
+    bad.push_back({"undecodable image", f, "image:"});
+  }
+  {
+    v1::Frame f = maker.Next(&kHover);
+    f.mutable_image()->set_encoding(v1::Image::JPEG);
+    f.mutable_image()->set_data(std::string(70000, 'x'));
+    bad.push_back({"oversized frame", f, "exceeds max_frame_bytes 65536"});
+  }
+  {
+    v1::Frame f = maker.Next(&kHover);
+    f.mutable_image()->set_encoding(v1::Image::PNG);
+    f.mutable_image()->set_data(Png(5000, 4));
+    bad.push_back({"image beyond the size limit", f, "5000"});
+  }
+  {
+    v1::Frame f = maker.Next(&kHover);
+    f.mutable_image()->set_encoding(v1::Image::BGR8);
+    f.mutable_image()->set_width(64);
+    f.mutable_image()->set_height(64);
+    f.mutable_image()->set_data(std::string(100, '\0'));
+    bad.push_back({"short raw image", f, "image:"});
+  }
+  {
+    v1::Frame f = maker.Next(&kHover);
+    f.mutable_image()->set_encoding(static_cast<v1::Image::Encoding>(9));
+    f.mutable_image()->set_data("x");
+    bad.push_back({"unknown encoding", f, "image.encoding"});
+  }
+  {
+    v1::Frame f = maker.Next(&kHover);
+    f.set_sequence(2);  // Long accepted already.
+    bad.push_back({"out of sequence", f, "is not after the last accepted frame"});
+  }
+  for (const Bad& b : bad) {
+    auto r = stream->Send(b.frame);
+    ASSERT_TRUE(r.ok()) << b.what << ": " << r.status();
+    EXPECT_EQ(r->sequence(), b.frame.sequence()) << b.what;
+    EXPECT_EQ(r->status().code(), kGrpcInvalidArgument) << b.what;
+    EXPECT_THAT(r->status().message(), HasSubstr(b.message)) << b.what;
+    // The decoder is where it was: STOP accepted, HOVER held 2 of 3.
+    EXPECT_EQ(r->decoder().state(), "SWITCH") << b.what;
+    EXPECT_EQ(r->decoder().held_token().name(), "HOVER") << b.what;
+    EXPECT_EQ(r->decoder().held_frames(), 2u) << b.what;
+    EXPECT_THAT(r->events(), IsEmpty()) << b.what;
+  }
+  auto third = stream->Send(maker.Next(&kHover));
+  ASSERT_TRUE(third.ok());
+  ASSERT_EQ(third->events_size(), 1);
+  EXPECT_EQ(third->events(0).kind(), v1::DecoderEvent::TOKEN_ACCEPTED);
+  EXPECT_EQ(third->events(0).token().name(), "HOVER");
+  EXPECT_THAT(SendAll(*stream, maker.Sign({kNum5, kGo}, 3)), ElementsAre("STOP HOVER 50s GO"));
+
+  v1::Session session;
+  ASSERT_TRUE(GetSession("bad-frames", &session).ok());
+  EXPECT_EQ(session.stats().frames_rejected(), bad.size());
+  EXPECT_EQ(session.stats().instructions_emitted(), 1u);
+}
+
+TEST_F(ServerTest, RealImagesAreDecodedWithTheirSize) {
+  auto stream = Open("images");
+  ASSERT_NE(stream, nullptr);
+  FrameMaker maker;
+  v1::Frame f = maker.Next(nullptr);
+  f.mutable_image()->set_encoding(v1::Image::JPEG);
+  f.mutable_image()->set_data(Jpeg(160, 120));
+  auto r = stream->Send(f);
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->status().code(), 0) << r->status().message();
+  EXPECT_EQ(r->image_width(), 160u);
+  EXPECT_EQ(r->image_height(), 120u);
+
+  v1::Frame raw = maker.Next(nullptr);
+  raw.mutable_image()->set_encoding(v1::Image::GRAY8);
+  raw.mutable_image()->set_width(30);
+  raw.mutable_image()->set_height(20);
+  raw.mutable_image()->set_stride(32);
+  raw.mutable_image()->set_data(std::string(32 * 20, '\x40'));
+  r = stream->Send(raw);
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->status().code(), 0) << r->status().message();
+  EXPECT_EQ(r->image_width(), 30u);
+}
+
+TEST_F(ServerTest, ReconnectWithinTtlResumesTheHalfSignedInstruction) {
+  FrameMaker maker;
+  {
+    auto stream = Open("resume", 3);
+    ASSERT_NE(stream, nullptr);
+    ASSERT_THAT(SendAll(*stream, maker.Sign({kStop, kHover}, 3)), IsEmpty());
+    ASSERT_TRUE(stream->Finish().ok());
+  }
+  v1::Session detached;
+  ASSERT_TRUE(GetSession("resume", &detached).ok());
+  EXPECT_EQ(detached.state(), v1::Session::DETACHED);
+  EXPECT_TRUE(detached.has_expire_time());
+
+  auto stream = Open("resume", 3);
+  ASSERT_NE(stream, nullptr);
+  EXPECT_TRUE(stream->opened().resumed());
+  const v1::DecoderState& state = stream->opened().session().decoder();
+  ASSERT_EQ(state.accepted_tokens_size(), 2);
+  EXPECT_EQ(state.accepted_tokens(0).name(), "STOP");
+  EXPECT_EQ(state.accepted_tokens(1).name(), "HOVER");
+  EXPECT_THAT(SendAll(*stream, maker.Sign({kNum5, kGo}, 3)), ElementsAre("STOP HOVER 50s GO"));
+}
+
+TEST_F(ServerTest, AbruptlyDroppedStreamAlsoResumes) {
+  FrameMaker maker;
+  {
+    auto stream = Open("dropped", 3);
+    ASSERT_NE(stream, nullptr);
+    ASSERT_THAT(SendAll(*stream, maker.Sign({kStop}, 3)), IsEmpty());
+    stream->Cancel();
+  }
+  // The server notices the cancelled stream asynchronously.
+  std::unique_ptr<SessionStream> again;
+  for (int i = 0; i < 100 && !again; ++i) {
+    v1::OpenSession open;
+    open.set_session_id("dropped");
+    auto s = SessionStream::Open(*stub_, open, absl::Seconds(30));
+    if (s.ok()) again = *std::move(s);
+    else absl::SleepFor(absl::Milliseconds(20));
+  }
+  ASSERT_NE(again, nullptr);
+  EXPECT_TRUE(again->opened().resumed());
+  EXPECT_EQ(again->opened().session().decoder().state(), "SWITCH");
+}
+
+TEST_F(ServerTest, SecondStreamIsRefusedUnlessItTakesOver) {
+  auto first = Open("taken", 3);
+  ASSERT_NE(first, nullptr);
+  FrameMaker maker;
+  ASSERT_THAT(SendAll(*first, maker.Sign({kStop}, 3)), IsEmpty());
+
+  v1::OpenSession open;
+  open.set_session_id("taken");
+  auto refused = SessionStream::Open(*stub_, open, absl::Seconds(10));
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kAlreadyExists);
+  EXPECT_THAT(std::string(refused.status().message()), HasSubstr("take_over"));
+
+  auto second = Open("taken", 3, /*take_over=*/true);
+  ASSERT_NE(second, nullptr);
+  EXPECT_TRUE(second->opened().resumed());
+  EXPECT_THAT(SendAll(*second, maker.Sign({kHover, kGo}, 3)), ElementsAre("STOP HOVER GO"));
+  // The old stream was cancelled.
+  v1::FrameResult r;
+  EXPECT_FALSE(first->Write(maker.Next(nullptr)) && first->Read(r));
+}
+
+TEST_F(ServerTest, OpenErrorsAreClear) {
+  struct Case {
+    const char* what;
+    v1::OpenSession open;
+    absl::StatusCode code;
+    const char* message;
+  };
+  std::vector<Case> cases;
+  {
+    v1::OpenSession o;
+    o.set_session_id("has space");
+    cases.push_back({"bad id", o, absl::StatusCode::kInvalidArgument, "session_id"});
+  }
+  {
+    v1::OpenSession o;
+    o.mutable_decoder()->set_grammar_name("klingon");
+    cases.push_back({"unknown grammar", o, absl::StatusCode::kNotFound, "klingon"});
+  }
+  {
+    v1::OpenSession o;
+    o.mutable_decoder()->set_grammar_text("name: \"x\"\nstart: \"S\"\ntoken { name: \"A\" left: OK right: NOPE }\n");
+    cases.push_back({"bad grammar text", o, absl::StatusCode::kInvalidArgument,
+                     "decoder.grammar_text:3:"});
+  }
+  {
+    v1::OpenSession o;
+    o.mutable_pipelines()->set_diver_detector(v1::DIVER_DETECTOR_CNN);
+    cases.push_back({"unavailable pipeline", o, absl::StatusCode::kUnimplemented,
+                     "DIVER_DETECTOR_CNN"});
+  }
+  {
+    v1::OpenSession o;
+    o.mutable_decoder()->set_hold_frames(5000);
+    cases.push_back({"hold too long", o, absl::StatusCode::kInvalidArgument, "hold_frames"});
+  }
+  for (const Case& c : cases) {
+    auto s = SessionStream::Open(*stub_, c.open, absl::Seconds(10));
+    EXPECT_EQ(s.status().code(), c.code) << c.what << ": " << s.status();
+    EXPECT_THAT(std::string(s.status().message()), HasSubstr(c.message)) << c.what;
+  }
+
+  // A stream whose first message is a frame.
+  grpc::ClientContext ctx;
+  auto raw = stub_->StreamSession(&ctx);
+  v1::StreamSessionRequest req;
+  req.mutable_frame()->set_sequence(1);
+  ASSERT_TRUE(raw->Write(req));
+  raw->WritesDone();
+  v1::StreamSessionResponse resp;
+  EXPECT_FALSE(raw->Read(&resp));
+  grpc::Status status = raw->Finish();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(status.error_message(), HasSubstr("must be `open`"));
+}
+
+TEST_F(ServerTest, MenuGrammarAndCustomGrammarTextWork) {
+  v1::OpenSession open;
+  open.set_session_id("menu");
+  open.mutable_decoder()->set_grammar_name("menu");
+  open.mutable_decoder()->set_hold_frames(2);
+  auto stream = SessionStream::Open(*stub_, open, absl::Seconds(30));
+  ASSERT_TRUE(stream.ok()) << stream.status();
+  FrameMaker maker;
+  EXPECT_THAT(SendAll(**stream, maker.Sign({kGo, Pair(v1::GESTURE_THREE, v1::GESTURE_THREE)}, 2)),
+              ElementsAre("MENU 3"));
+
+  v1::OpenSession custom;
+  custom.set_session_id("custom");
+  custom.mutable_decoder()->set_hold_frames(2);
+  custom.mutable_decoder()->set_grammar_text(R"pb(
+    name: "lights" start: "IDLE"
+    token { name: "LIGHTS" left: FIVE right: FIVE }
+    token { name: "ON" left: ONE right: ONE }
+    state { name: "IDLE" on { token: "LIGHTS" to: "WHICH" effects: BEGIN_INSTRUCTION } }
+    state { name: "WHICH" on { token: "ON" effects: BEGIN_CLAUSE effects: EMIT } }
+  )pb");
+  auto lights = SessionStream::Open(*stub_, custom, absl::Seconds(30));
+  ASSERT_TRUE(lights.ok()) << lights.status();
+  EXPECT_EQ((*lights)->opened().session().decoder_config().grammar_name(), "lights");
+  FrameMaker m2;
+  EXPECT_THAT(SendAll(**lights, m2.Sign({kHover, Pair(v1::GESTURE_ONE, v1::GESTURE_ONE)}, 2)),
+              ElementsAre("LIGHTS ON"));
+}
+
+TEST_F(ServerTest, WatchMirrorsTheSessionsResults) {
+  auto stream = Open("watched", 3);
+  ASSERT_NE(stream, nullptr);
+  grpc::ClientContext watch_ctx;
+  watch_ctx.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(30)));
+  v1::WatchSessionRequest req;
+  req.set_name("sessions/watched");
+  auto watch = stub_->WatchSession(&watch_ctx, req);
+  v1::WatchSessionResponse first;
+  ASSERT_TRUE(watch->Read(&first));
+  ASSERT_TRUE(first.has_session());
+  EXPECT_EQ(first.session().watcher_count(), 1u);
+
+  FrameMaker maker;
+  const std::vector<v1::Frame> frames = maker.Sign({kStop, kHover, kGo}, 3);
+  std::vector<v1::FrameResult> robot_saw;
+  for (const v1::Frame& f : frames) {
+    auto r = stream->Send(f);
+    ASSERT_TRUE(r.ok());
+    robot_saw.push_back(*r);
+    // Read in step so the small watch queue (4) never overflows here.
+    v1::WatchSessionResponse w;
+    ASSERT_TRUE(watch->Read(&w));
+    EXPECT_EQ(w.dropped_results(), 0u);
+    EXPECT_EQ(w.result().SerializeAsString(), r->SerializeAsString());
+  }
+  EXPECT_EQ(robot_saw.back().instruction().text(), "STOP HOVER GO");
+
+  // Closing the session ends the watch with OK and cancels the robot stream.
+  grpc::ClientContext close_ctx;
+  v1::CloseSessionRequest close;
+  close.set_name("sessions/watched");
+  google::protobuf::Empty empty;
+  ASSERT_TRUE(stub_->CloseSession(&close_ctx, close, &empty).ok());
+  v1::WatchSessionResponse rest;
+  while (watch->Read(&rest)) {
+  }
+  EXPECT_TRUE(watch->Finish().ok());
+  v1::Session gone;
+  EXPECT_EQ(GetSession("watched", &gone).error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
+TEST_F(ServerTest, SlowWatcherLosesResultsAndIsToldButNeverSlowsTheRobot) {
+  auto stream = Open("slow-watch", 3);
+  ASSERT_NE(stream, nullptr);
+  grpc::ClientContext watch_ctx;
+  watch_ctx.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(60)));
+  v1::WatchSessionRequest req;
+  req.set_name("sessions/slow-watch");
+  auto watch = stub_->WatchSession(&watch_ctx, req);
+  v1::WatchSessionResponse first;
+  ASSERT_TRUE(watch->Read(&first));
+
+  // The watcher reads nothing while the robot streams, so its transport
+  // window and then its queue of 4 fill up.
+  FrameMaker maker;
+  const int kFrames = 3000;
+  for (int i = 0; i < kFrames; ++i) {
+    auto r = stream->Send(maker.Next(i % 2 ? &kStop : nullptr));
+    ASSERT_TRUE(r.ok());
+    ASSERT_EQ(r->status().code(), 0);
+  }
+  ASSERT_TRUE(stream->Finish().ok());
+
+  uint64_t received = 0, dropped = 0, last_sequence = 0;
+  v1::WatchSessionResponse w;
+  while (received + dropped < kFrames && watch->Read(&w)) {
+    ++received;
+    dropped += w.dropped_results();
+    EXPECT_GT(w.result().sequence(), last_sequence);
+    last_sequence = w.result().sequence();
+  }
+  EXPECT_EQ(received + dropped, static_cast<uint64_t>(kFrames));
+  EXPECT_GT(dropped, 0u);
+  EXPECT_EQ(last_sequence, maker.next_sequence() - 1);
+  watch_ctx.TryCancel();
+}
+
+TEST_F(ServerTest, ConsoleRpcsListGetUpdateResetAndClose) {
+  auto stream = Open("console", 5);
+  ASSERT_NE(stream, nullptr);
+  FrameMaker maker;
+  ASSERT_THAT(SendAll(*stream, maker.Sign({kStop}, 5)), IsEmpty());
+
+  {
+    grpc::ClientContext ctx;
+    v1::ListSessionsRequest req;
+    v1::ListSessionsResponse resp;
+    ASSERT_TRUE(stub_->ListSessions(&ctx, req, &resp).ok());
+    bool found = false;
+    for (const v1::Session& s : resp.sessions()) {
+      if (s.session_id() == "console") {
+        found = true;
+        EXPECT_EQ(s.state(), v1::Session::ATTACHED);
+        EXPECT_EQ(s.robot().robot_id(), "aqua-test");
+        EXPECT_EQ(s.decoder().state(), "SWITCH");
+      }
+    }
+    EXPECT_TRUE(found);
+  }
+  {
+    grpc::ClientContext ctx;
+    v1::UpdateSessionRequest req;
+    req.mutable_session()->set_name("sessions/console");
+    req.mutable_session()->mutable_decoder_config()->set_hold_frames(2);
+    req.mutable_update_mask()->add_paths("decoder_config.hold_frames");
+    v1::Session resp;
+    ASSERT_TRUE(stub_->UpdateSession(&ctx, req, &resp).ok());
+    EXPECT_EQ(resp.decoder_config().hold_frames(), 2u);
+  }
+  {
+    grpc::ClientContext ctx;
+    v1::UpdateSessionRequest req;
+    req.mutable_session()->set_name("sessions/console");
+    req.mutable_update_mask()->add_paths("robot");
+    v1::Session resp;
+    grpc::Status s = stub_->UpdateSession(&ctx, req, &resp);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_THAT(s.error_message(), HasSubstr("\"robot\" cannot be updated"));
+  }
+  // HOVER now needs 2 frames.
+  EXPECT_THAT(SendAll(*stream, maker.Sign({kHover}, 2)), IsEmpty());
+  {
+    grpc::ClientContext ctx;
+    v1::ResetSessionRequest req;
+    req.set_name("sessions/console");
+    v1::Session resp;
+    ASSERT_TRUE(stub_->ResetSession(&ctx, req, &resp).ok());
+    EXPECT_EQ(resp.decoder().state(), "IDLE");
+    EXPECT_EQ(resp.decoder().accepted_tokens_size(), 0);
+  }
+  auto after_reset = stream->Send(maker.Next(nullptr));
+  ASSERT_TRUE(after_reset.ok());
+  ASSERT_EQ(after_reset->events_size(), 1);
+  EXPECT_EQ(after_reset->events(0).kind(), v1::DecoderEvent::DECODER_RESET);
+  EXPECT_EQ(after_reset->events(0).partial_text(), "STOP HOVER");
+  // GO alone after the reset decodes nothing.
+  EXPECT_THAT(SendAll(*stream, maker.Sign({kGo}, 2)), IsEmpty());
+
+  v1::Session s;
+  EXPECT_EQ(GetSession("nope", &s).error_code(), grpc::StatusCode::NOT_FOUND);
+  grpc::ClientContext ctx;
+  v1::GetSessionRequest bad_name;
+  bad_name.set_name("console");
+  EXPECT_EQ(stub_->GetSession(&ctx, bad_name, &s).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+}
+
+TEST_F(ServerTest, AnalyzeImageDecodesOneImage) {
+  grpc::ClientContext ctx;
+  v1::AnalyzeImageRequest req;
+  req.mutable_image()->set_encoding(v1::Image::PNG);
+  req.mutable_image()->set_data(Png(64, 48));
+  v1::AnalyzeImageResponse resp;
+  ASSERT_TRUE(stub_->AnalyzeImage(&ctx, req, &resp).ok());
+  EXPECT_EQ(resp.width(), 64u);
+  EXPECT_EQ(resp.height(), 48u);
+
+  grpc::ClientContext bad_ctx;
+  req.mutable_image()->set_data("garbage");
+  grpc::Status s = stub_->AnalyzeImage(&bad_ctx, req, &resp);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+}
+
+TEST_F(ServerTest, HealthAndReflectionAnswer) {
+  auto health = grpc::health::v1::Health::NewStub(channel_);
+  for (const std::string service : {"", "diverlink.v1.DiverLink"}) {
+    grpc::ClientContext ctx;
+    grpc::health::v1::HealthCheckRequest req;
+    req.set_service(service);
+    grpc::health::v1::HealthCheckResponse resp;
+    ASSERT_TRUE(health->Check(&ctx, req, &resp).ok()) << service;
+    EXPECT_EQ(resp.status(), grpc::health::v1::HealthCheckResponse::SERVING) << service;
+  }
+
+  // What `grpcurl -plaintext HOST:PORT list` asks.
+  auto reflection = grpc::reflection::v1alpha::ServerReflection::NewStub(channel_);
+  grpc::ClientContext ctx;
+  auto call = reflection->ServerReflectionInfo(&ctx);
+  grpc::reflection::v1alpha::ServerReflectionRequest req;
+  req.set_list_services("");
+  ASSERT_TRUE(call->Write(req));
+  grpc::reflection::v1alpha::ServerReflectionResponse resp;
+  ASSERT_TRUE(call->Read(&resp));
+  std::vector<std::string> services;
+  for (const auto& s : resp.list_services_response().service()) services.push_back(s.name());
+  EXPECT_THAT(services, ::testing::IsSupersetOf({"diverlink.v1.DiverLink", "grpc.health.v1.Health"}));
+
+  // And what `grpcurl describe` needs: the API's file descriptor.
+  req.set_file_containing_symbol("diverlink.v1.DiverLink");
+  ASSERT_TRUE(call->Write(req));
+  ASSERT_TRUE(call->Read(&resp));
+  EXPECT_GT(resp.file_descriptor_response().file_descriptor_proto_size(), 0);
+  call->WritesDone();
+  EXPECT_TRUE(call->Finish().ok());
+}
+
+// Servers with their own settings.
+
+TEST(ServerLimitsTest, SessionCapGivesResourceExhaustedAtOpen) {
+  // The two streams are still open at Stop: a short grace period ends them.
+  auto server = testing::ServerProcess::Start({"--max_sessions=2", "--shutdown_grace=300ms"});
+  ASSERT_TRUE(server.ok()) << server.status();
+  auto channel = grpc::CreateChannel((*server)->address(), grpc::InsecureChannelCredentials());
+  auto stub = v1::DiverLink::NewStub(channel);
+  std::vector<std::unique_ptr<SessionStream>> open_streams;
+  for (const char* id : {"a", "b"}) {
+    v1::OpenSession open;
+    open.set_session_id(id);
+    auto s = SessionStream::Open(*stub, open, absl::Seconds(30));
+    ASSERT_TRUE(s.ok()) << s.status();
+    open_streams.push_back(*std::move(s));
+  }
+  v1::OpenSession third;
+  third.set_session_id("c");
+  auto refused = SessionStream::Open(*stub, third, absl::Seconds(10));
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_THAT(std::string(refused.status().message()), HasSubstr("max_sessions 2"));
+  // The sessions already open are unharmed.
+  FrameMaker maker;
+  auto r = open_streams[0]->Send(maker.Next(&kStop));
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->status().code(), 0);
+  EXPECT_EQ((*server)->Stop(), 0);
+}
+
+TEST(ServerLimitsTest, DetachedSessionExpiresAfterItsTtlAndIsFreed) {
+  auto server = testing::ServerProcess::Start({"--session_ttl=300ms", "--hold_frames=2"});
+  ASSERT_TRUE(server.ok()) << server.status();
+  auto channel = grpc::CreateChannel((*server)->address(), grpc::InsecureChannelCredentials());
+  auto stub = v1::DiverLink::NewStub(channel);
+  v1::OpenSession open;
+  open.set_session_id("short-lived");
+  {
+    auto s = SessionStream::Open(*stub, open, absl::Seconds(30));
+    ASSERT_TRUE(s.ok());
+    FrameMaker maker;
+    for (const v1::Frame& f : maker.Sign({kStop}, 2)) ASSERT_TRUE((*s)->Send(f).ok());
+    ASSERT_TRUE((*s)->Finish().ok());
+  }
+  absl::SleepFor(absl::Seconds(1.5));
+  grpc::ClientContext ctx;
+  v1::GetSessionRequest req;
+  req.set_name("sessions/short-lived");
+  v1::Session session;
+  EXPECT_EQ(stub->GetSession(&ctx, req, &session).error_code(), grpc::StatusCode::NOT_FOUND);
+  auto again = SessionStream::Open(*stub, open, absl::Seconds(30));
+  ASSERT_TRUE(again.ok());
+  EXPECT_FALSE((*again)->opened().resumed());
+  EXPECT_EQ((*again)->opened().session().decoder().accepted_tokens_size(), 0);
+  again->reset();
+  EXPECT_EQ((*server)->Stop(), 0);
+  EXPECT_THAT((*server)->Log(), HasSubstr("freed 1 expired session"));
+}
+
+TEST(ServerLimitsTest, UnixSocketServesLikeTcp) {
+  const std::string socket = testing::MakeTempDir() + "/diverlink.sock";
+  auto server = testing::ServerProcess::Start(
+      {"--listen=127.0.0.1:0,unix:" + socket, "--hold_frames=2"});
+  ASSERT_TRUE(server.ok()) << server.status();
+  auto channel = grpc::CreateChannel("unix:" + socket, grpc::InsecureChannelCredentials());
+  auto stub = v1::DiverLink::NewStub(channel);
+  v1::OpenSession open;
+  auto s = SessionStream::Open(*stub, open, absl::Seconds(30));
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_FALSE((*s)->opened().session().session_id().empty());
+  FrameMaker maker;
+  std::vector<std::string> texts;
+  for (const v1::Frame& f : maker.Sign({kStop, kHover, kGo}, 2)) {
+    auto r = (*s)->Send(f);
+    ASSERT_TRUE(r.ok());
+    if (r->has_instruction()) texts.push_back(r->instruction().text());
+  }
+  EXPECT_THAT(texts, ElementsAre("STOP HOVER GO"));
+  s->reset();
+  EXPECT_EQ((*server)->Stop(), 0);
+}
+
+TEST(ServerLimitsTest, SigtermEndsStreamsWithUnavailableAndExitsCleanly) {
+  auto server = testing::ServerProcess::Start({"--shutdown_grace=10s"});
+  ASSERT_TRUE(server.ok()) << server.status();
+  auto channel = grpc::CreateChannel((*server)->address(), grpc::InsecureChannelCredentials());
+  auto stub = v1::DiverLink::NewStub(channel);
+  v1::OpenSession open;
+  open.set_session_id("draining");
+  auto s = SessionStream::Open(*stub, open, absl::Seconds(30));
+  ASSERT_TRUE(s.ok());
+  FrameMaker maker;
+  ASSERT_TRUE((*s)->Send(maker.Next(&kStop)).ok());
+
+  const absl::Time start = absl::Now();
+  (*server)->Terminate();
+  // The robot keeps streaming; the frame in flight is answered, then the
+  // stream ends with UNAVAILABLE well before the grace period is over.
+  absl::Status ended;
+  for (int i = 0; i < 100; ++i) {
+    auto r = (*s)->Send(maker.Next(&kStop));
+    if (!r.ok()) {
+      ended = r.status();
+      break;
+    }
+    absl::SleepFor(absl::Milliseconds(20));
+  }
+  EXPECT_EQ(ended.code(), absl::StatusCode::kUnavailable) << ended;
+  EXPECT_EQ((*server)->Wait(absl::Seconds(15)), 0);
+  EXPECT_LT(absl::Now() - start, absl::Seconds(10));
+  EXPECT_THAT((*server)->Log(), HasSubstr("received SIGTERM"));
+}
+
+// Start-up errors stop the server with the place of the fault.
+
+TEST(ServerStartupTest, MalformedGrammarFileStopsTheServerWithFileLineColumn) {
+  const std::string path = testing::MakeTempDir() + "/broken.textproto";
+  WriteFile(path, "name: \"broken\"\nstart: \"IDLE\"\ntoken { name: \"GO\" left: OK rigth: OK }\n");
+  testing::ExitResult r =
+      testing::RunDiverlinkdToExit({"--listen=127.0.0.1:0", "--grammar=broken=" + path},
+                                   absl::Seconds(20));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.log, HasSubstr(path + ":3:"));
+  EXPECT_THAT(r.log, HasSubstr("rigth"));
+}
+
+TEST(ServerStartupTest, GrammarWithASemanticFaultNamesItsLine) {
+  const std::string path = testing::MakeTempDir() + "/unknown.textproto";
+  WriteFile(path,
+            "name: \"u\"\nstart: \"IDLE\"\ntoken { name: \"GO\" left: OK right: OK }\n"
+            "state {\n  name: \"IDLE\"\n  on { token: \"STOP\" to: \"IDLE\" }\n}\n");
+  testing::ExitResult r = testing::RunDiverlinkdToExit(
+      {"--listen=127.0.0.1:0", "--grammar=u=" + path}, absl::Seconds(20));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.log, HasSubstr(path + ":6:"));
+  EXPECT_THAT(r.log, HasSubstr("unknown token \"STOP\""));
+}
+
+TEST(ServerStartupTest, MalformedConfigFileStopsTheServerWithFileLineColumn) {
+  const std::string path = testing::MakeTempDir() + "/diverlinkd.textproto";
+  WriteFile(path, "hold_frames: 3\nmax_sesions: 4\n");
+  testing::ExitResult r = testing::RunDiverlinkdToExit({"--config=" + path}, absl::Seconds(20));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.log, HasSubstr(path + ":2:"));
+  EXPECT_THAT(r.log, HasSubstr("max_sesions"));
+}
+
+TEST(ServerStartupTest, OutOfRangeSettingIsNamed) {
+  testing::ExitResult r = testing::RunDiverlinkdToExit(
+      {"--listen=127.0.0.1:0", "--hold_frames=0"}, absl::Seconds(20));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.log, HasSubstr("hold_frames"));
+}
+
+TEST(ServerStartupTest, AddressInUseIsReported) {
+  auto first = testing::ServerProcess::Start({});
+  ASSERT_TRUE(first.ok());
+  testing::ExitResult r = testing::RunDiverlinkdToExit({"--listen=" + (*first)->address()},
+                                                      absl::Seconds(20));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.log, HasSubstr("cannot listen on " + (*first)->address()));
+}
+
+}  // namespace
+}  // namespace diverlink

@@ -1,0 +1,68 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// Runs the real diverlinkd binary for integration tests: on a free loopback
+// port, with its stderr captured, stopped with SIGTERM (or killed).
+
+#ifndef DIVERLINK_TESTS_SERVER_PROCESS_H_
+#define DIVERLINK_TESTS_SERVER_PROCESS_H_
+
+#include <sys/types.h>
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/time/time.h"
+
+namespace diverlink::testing {
+
+// Path of the diverlinkd built beside the tests.
+std::string DiverlinkdPath();
+
+// A fresh empty folder under the test temp dir.
+std::string MakeTempDir();
+
+class ServerProcess {
+ public:
+  // Starts diverlinkd with `args` plus --listen=127.0.0.1:0 (unless args
+  // give --listen) and waits until it serves. The error carries its log.
+  static absl::StatusOr<std::unique_ptr<ServerProcess>> Start(std::vector<std::string> args);
+
+  ServerProcess(const ServerProcess&) = delete;
+  ServerProcess& operator=(const ServerProcess&) = delete;
+  ~ServerProcess();
+
+  // "127.0.0.1:PORT".
+  const std::string& address() const { return address_; }
+
+  // Sends SIGTERM and waits up to `timeout`; returns the exit code, or -1
+  // when it had to be killed.
+  int Stop(absl::Duration timeout = absl::Seconds(15));
+  // Sends SIGTERM and returns at once.
+  void Terminate();
+  // Waits for exit; the exit code, or -1 after `timeout` (then killed).
+  int Wait(absl::Duration timeout);
+
+  // What the server wrote to stderr so far.
+  std::string Log() const;
+
+ private:
+  ServerProcess() = default;
+
+  pid_t pid_ = -1;
+  std::string address_;
+  std::string log_path_;
+};
+
+struct ExitResult {
+  int exit_code;  // -1 when it did not exit within the timeout.
+  std::string log;
+};
+
+// Runs diverlinkd with `args` until it exits (for start-up failures).
+ExitResult RunDiverlinkdToExit(const std::vector<std::string>& args, absl::Duration timeout);
+
+}  // namespace diverlink::testing
+
+#endif  // DIVERLINK_TESTS_SERVER_PROCESS_H_
