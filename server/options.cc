@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "google/protobuf/io/tokenizer.h"
@@ -32,12 +33,14 @@ absl::Duration FromProto(const google::protobuf::Duration& d) {
 
 }  // namespace
 
-absl::Status ApplyConfigFile(const std::string& path, ServerOptions& options) {
+absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
   std::ifstream in(path, std::ios::binary);
   if (!in) return absl::NotFoundError(absl::StrCat("cannot read config file ", path));
   std::ostringstream text;
   text << in.rdbuf();
 
+  // Built on a copy so that a file with an error changes nothing.
+  ServerOptions options = result;
   ServerConfig config;
   FirstErrorCollector errors;
   google::protobuf::TextFormat::Parser parser;
@@ -83,6 +86,7 @@ absl::Status ApplyConfigFile(const std::string& path, ServerOptions& options) {
   if (absl::Status s = ValidateOptions(options); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
   }
+  result = std::move(options);
   return absl::OkStatus();
 }
 

@@ -40,7 +40,8 @@ struct ServerOptions {
 
 // Reads a config file over `options`: fields the file sets replace those in
 // `options`. INVALID_ARGUMENT with "path:line:column" for a malformed file
-// or an out-of-range value; NOT_FOUND when it cannot be read.
+// or "path: setting ..." for an out-of-range value; NOT_FOUND when it cannot
+// be read. On error `options` is unchanged.
 absl::Status ApplyConfigFile(const std::string& path, ServerOptions& options);
 
 // Checks that every value is in range; INVALID_ARGUMENT naming the setting.

@@ -37,3 +37,6 @@ add_test(NAME e2e_test
                  --server=$<TARGET_FILE:diverlinkd>
                  --proto_root=${PROJECT_SOURCE_DIR}/proto)
 set_tests_properties(e2e_test PROPERTIES TIMEOUT 180)
+
+# The shipped example config parses and holds exactly the built-in defaults.
+diverlink_test(options_test options_test.cc diverlink_server diverlink_test_support)
