@@ -28,13 +28,15 @@ std::vector<ScriptedInstruction> SixTestInstructions() {
   const GestureToken and_ = Pair(GESTURE_PIC, GESTURE_OK);
   return {
       {"STOP current program, HOVER for 50 s, GO",
-       {stop, Pair(GESTURE_FIVE, GESTURE_FIVE), Pair(GESTURE_OK, GESTURE_FIVE), go},
+       {stop, Pair(GESTURE_FIVE, GESTURE_FIVE), Pair(GESTURE_OK, GESTURE_FIVE),
+        go},
        "STOP HOVER 50s GO"},
       {"CONTD current program, take SNAPSHOTS for 20 s, GO",
        {contd, snap, Pair(GESTURE_OK, GESTURE_TWO), go},
        "CONTD SNAP 20s GO"},
       {"CONTD current program, update parameter 3 to DECREASE, GO",
-       {contd, Pair(GESTURE_THREE, GESTURE_PIC), Pair(GESTURE_LEFT, GESTURE_PIC), go},
+       {contd, Pair(GESTURE_THREE, GESTURE_PIC),
+        Pair(GESTURE_LEFT, GESTURE_PIC), go},
        "CONTD PARAM 3 DECREASE GO"},
       {"STOP current program, EXECUTE program 1, GO",
        {stop, exec, Pair(GESTURE_OK, GESTURE_ONE), go},
@@ -43,22 +45,27 @@ std::vector<ScriptedInstruction> SixTestInstructions() {
        {stop, exec, Pair(GESTURE_OK, GESTURE_TWO), and_, snap, go},
        "STOP EXEC 2 AND SNAP GO"},
       {"Take pictures for 50 s and then start following the diver",
-       {stop, snap, Pair(GESTURE_OK, GESTURE_FIVE), and_, Pair(GESTURE_FIVE, GESTURE_ONE), go},
+       {stop, snap, Pair(GESTURE_OK, GESTURE_FIVE), and_,
+        Pair(GESTURE_FIVE, GESTURE_ONE), go},
        "STOP SNAP 50s AND FOLLOW GO"},
   };
 }
 
-std::vector<v1::Frame> ScriptFrames(const std::vector<ScriptedInstruction>& instructions,
-                                    const ScriptOptions& options) {
+std::vector<v1::Frame> ScriptFrames(
+    const std::vector<ScriptedInstruction>& instructions,
+    const ScriptOptions& options) {
   std::vector<v1::Frame> frames;
   uint64_t sequence = options.first_sequence;
   const absl::Duration period = absl::Seconds(1.0 / options.fps);
   auto add = [&](const v1::GestureToken* token) {
     v1::Frame& f = frames.emplace_back();
     f.set_sequence(sequence);
-    const absl::Time t = options.start + period * static_cast<double>(sequence - options.first_sequence);
+    const absl::Time t =
+        options.start +
+        period * static_cast<double>(sequence - options.first_sequence);
     *f.mutable_capture_time() =
-        google::protobuf::util::TimeUtil::NanosecondsToTimestamp(absl::ToUnixNanos(t));
+        google::protobuf::util::TimeUtil::NanosecondsToTimestamp(
+            absl::ToUnixNanos(t));
     if (token) *f.mutable_client_token() = *token;
     ++sequence;
   };

@@ -19,9 +19,9 @@
 namespace diverlink::client {
 
 struct ScriptedInstruction {
-  std::string description;             // What the diver means.
+  std::string description;               // What the diver means.
   std::vector<v1::GestureToken> tokens;  // {left, right} pairs, in order.
-  std::string expected_text;           // What the default grammar decodes.
+  std::string expected_text;             // What the default grammar decodes.
 };
 
 // The six test instructions, in the order of gestures.md.
@@ -36,8 +36,9 @@ struct ScriptOptions {
 
 // Frames for `instructions`: each token is held hold_frames + 2 frames, with
 // 3 transition frames (no hands, a wrong gesture, no hands) before it.
-std::vector<v1::Frame> ScriptFrames(const std::vector<ScriptedInstruction>& instructions,
-                                    const ScriptOptions& options);
+std::vector<v1::Frame> ScriptFrames(
+    const std::vector<ScriptedInstruction>& instructions,
+    const ScriptOptions& options);
 
 }  // namespace diverlink::client
 

@@ -11,12 +11,13 @@
 namespace diverlink::client {
 
 absl::Status FromGrpc(const grpc::Status& status) {
-  return absl::Status(static_cast<absl::StatusCode>(status.error_code()), status.error_message());
+  return absl::Status(static_cast<absl::StatusCode>(status.error_code()),
+                      status.error_message());
 }
 
-absl::StatusOr<std::unique_ptr<SessionStream>> SessionStream::Open(v1::DiverLink::Stub& stub,
-                                                                   const v1::OpenSession& open,
-                                                                   absl::Duration deadline) {
+absl::StatusOr<std::unique_ptr<SessionStream>> SessionStream::Open(
+    v1::DiverLink::Stub& stub, const v1::OpenSession& open,
+    absl::Duration deadline) {
   std::unique_ptr<SessionStream> s(new SessionStream());
   if (deadline != absl::InfiniteDuration()) {
     s->context_.set_deadline(absl::ToChronoTime(absl::Now() + deadline));
@@ -25,7 +26,9 @@ absl::StatusOr<std::unique_ptr<SessionStream>> SessionStream::Open(v1::DiverLink
   *s->request_.mutable_open() = open;
   if (!s->stream_->Write(s->request_) || !s->stream_->Read(&s->response_)) {
     absl::Status status = s->Finish();
-    return status.ok() ? absl::UnavailableError("stream closed before the session opened") : status;
+    return status.ok() ? absl::UnavailableError(
+                             "stream closed before the session opened")
+                       : status;
   }
   if (!s->response_.has_opened()) {
     return absl::InternalError("the server's first message was not `opened`");
@@ -52,7 +55,8 @@ absl::StatusOr<v1::FrameResult> SessionStream::Send(const v1::Frame& frame) {
   v1::FrameResult result;
   if (!Write(frame) || !Read(result)) {
     absl::Status status = Finish();
-    return status.ok() ? absl::UnavailableError("the server ended the stream") : status;
+    return status.ok() ? absl::UnavailableError("the server ended the stream")
+                       : status;
   }
   return result;
 }

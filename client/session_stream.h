@@ -52,7 +52,8 @@ class SessionStream {
   SessionStream() = default;
 
   grpc::ClientContext context_;
-  std::unique_ptr<grpc::ClientReaderWriter<v1::StreamSessionRequest, v1::StreamSessionResponse>>
+  std::unique_ptr<grpc::ClientReaderWriter<v1::StreamSessionRequest,
+                                           v1::StreamSessionResponse>>
       stream_;
   v1::SessionOpened opened_;
   v1::StreamSessionRequest request_;

@@ -101,7 +101,9 @@ class Decoder {
   const DecoderOptions& options() const { return options_; }
 
   const Grammar& grammar() const { return *grammar_; }
-  const std::shared_ptr<const Grammar>& shared_grammar() const { return grammar_; }
+  const std::shared_ptr<const Grammar>& shared_grammar() const {
+    return grammar_;
+  }
 
   int state() const { return state_; }
   // Accepted tokens of the partial instruction.
@@ -117,7 +119,8 @@ class Decoder {
   uint64_t instructions_emitted() const { return next_id_ - 1; }
 
  private:
-  void Accept(int token, const Grammar::Transition& t, absl::Time now, Step& step);
+  void Accept(int token, const Grammar::Transition& t, absl::Time now,
+              Step& step);
   void ClearPartial();
   Clause& CurrentClause();
 

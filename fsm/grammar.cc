@@ -62,7 +62,8 @@ class GrammarBuilder {
         proto_.duration_unit_seconds() == 0
             ? 10
             : static_cast<int>(proto_.duration_unit_seconds());
-    if (proto_.name().empty()) return Error(Field(proto_, "name"), -1, "grammar needs a name");
+    if (proto_.name().empty())
+      return Error(Field(proto_, "name"), -1, "grammar needs a name");
     if (absl::Status s = BuildTokens(*grammar); !s.ok()) return s;
     if (absl::Status s = BuildStates(*grammar); !s.ok()) return s;
     return std::shared_ptr<const Grammar>(std::move(grammar));
@@ -105,9 +106,11 @@ class GrammarBuilder {
       const TokenDef& def = proto_.token(i);
       const TextFormat::ParseInfoTree* tree =
           locations_.GetTreeForNested(token_field, i);
-      const TextFormat::ParseLocation here = locations_.GetLocation(token_field, i);
+      const TextFormat::ParseLocation here =
+          locations_.GetLocation(token_field, i);
       if (def.name().empty()) {
-        return ErrorIn(tree, Field(def, "name"), -1, "token needs a name", here);
+        return ErrorIn(tree, Field(def, "name"), -1, "token needs a name",
+                       here);
       }
       const bool has_value = def.has_value();
       auto [it, inserted] = name_has_value.try_emplace(def.name(), has_value);
@@ -125,22 +128,23 @@ class GrammarBuilder {
       const int slot = def.left() * kGestureCount + def.right();
       if (g.pair_to_token_[slot] != Grammar::kNone) {
         const Grammar::Token& other = g.tokens_[g.pair_to_token_[slot]];
-        return ErrorIn(tree, Field(def, "left"), -1,
-                       absl::StrCat("gesture pair {", HandGesture_Name(def.left()),
-                                    ", ", HandGesture_Name(def.right()),
-                                    "} already shows token \"", other.name,
-                                    "\""),
-                       here);
+        return ErrorIn(
+            tree, Field(def, "left"), -1,
+            absl::StrCat("gesture pair {", HandGesture_Name(def.left()), ", ",
+                         HandGesture_Name(def.right()),
+                         "} already shows token \"", other.name, "\""),
+            here);
       }
       auto [name_it, new_name] =
           name_ids_.try_emplace(def.name(), static_cast<int>(name_ids_.size()));
       if (!new_name) {
         for (const Grammar::Token& other : g.tokens_) {
           if (other.name == def.name() && other.value == def.value()) {
-            return ErrorIn(tree, Field(def, "value"), -1,
-                           absl::StrCat("token \"", def.name(),
-                                        "\" is defined twice with the same value"),
-                           here);
+            return ErrorIn(
+                tree, Field(def, "value"), -1,
+                absl::StrCat("token \"", def.name(),
+                             "\" is defined twice with the same value"),
+                here);
           }
         }
       }
@@ -152,7 +156,8 @@ class GrammarBuilder {
                       static_cast<Gesture>(def.right())}});
       valued_names_[def.name()] = has_value;
     }
-    if (g.tokens_.empty()) return Error(token_field, -1, "grammar defines no token");
+    if (g.tokens_.empty())
+      return Error(token_field, -1, "grammar defines no token");
     g.name_count_ = static_cast<int>(name_ids_.size());
     return absl::OkStatus();
   }
@@ -162,22 +167,27 @@ class GrammarBuilder {
     absl::flat_hash_map<std::string, int> state_ids;
     for (int i = 0; i < proto_.state_size(); ++i) {
       const StateProto& s = proto_.state(i);
-      const TextFormat::ParseInfoTree* tree = locations_.GetTreeForNested(state_field, i);
-      const TextFormat::ParseLocation here = locations_.GetLocation(state_field, i);
+      const TextFormat::ParseInfoTree* tree =
+          locations_.GetTreeForNested(state_field, i);
+      const TextFormat::ParseLocation here =
+          locations_.GetLocation(state_field, i);
       if (s.name().empty()) {
         return ErrorIn(tree, Field(s, "name"), -1, "state needs a name", here);
       }
       if (!state_ids.try_emplace(s.name(), i).second) {
-        return ErrorIn(tree, Field(s, "name"), -1,
-                       absl::StrCat("state \"", s.name(), "\" is defined twice"), here);
+        return ErrorIn(
+            tree, Field(s, "name"), -1,
+            absl::StrCat("state \"", s.name(), "\" is defined twice"), here);
       }
       g.state_names_.push_back(s.name());
     }
-    if (g.state_names_.empty()) return Error(state_field, -1, "grammar defines no state");
+    if (g.state_names_.empty())
+      return Error(state_field, -1, "grammar defines no state");
     auto start = state_ids.find(proto_.start());
     if (start == state_ids.end()) {
-      return Error(Field(proto_, "start"), -1,
-                   absl::StrCat("start state \"", proto_.start(), "\" is not defined"));
+      return Error(
+          Field(proto_, "start"), -1,
+          absl::StrCat("start state \"", proto_.start(), "\" is not defined"));
     }
     g.start_state_ = start->second;
 
@@ -189,21 +199,23 @@ class GrammarBuilder {
       const FieldDescriptor* on_field = Field(s, "on");
       for (int j = 0; j < s.on_size(); ++j) {
         const TransitionProto& t = s.on(j);
-        const TextFormat::ParseInfoTree* tree = state_tree->GetTreeForNested(on_field, j);
-        const TextFormat::ParseLocation here = state_tree->GetLocation(on_field, j);
+        const TextFormat::ParseInfoTree* tree =
+            state_tree->GetTreeForNested(on_field, j);
+        const TextFormat::ParseLocation here =
+            state_tree->GetLocation(on_field, j);
         auto name = name_ids_.find(t.token());
         if (name == name_ids_.end()) {
           return ErrorIn(tree, Field(t, "token"), -1,
-                         absl::StrCat("state \"", s.name(), "\": unknown token \"",
-                                      t.token(), "\""),
+                         absl::StrCat("state \"", s.name(),
+                                      "\": unknown token \"", t.token(), "\""),
                          here);
         }
         uint8_t effects = 0;
         for (int e = 0; e < t.effects_size(); ++e) {
           const uint8_t bit = EffectBit(t.effects(e));
           if (bit == 0) {
-            return ErrorIn(tree, Field(t, "effects"), e, "EFFECT_UNSPECIFIED is not an effect",
-                           here);
+            return ErrorIn(tree, Field(t, "effects"), e,
+                           "EFFECT_UNSPECIFIED is not an effect", here);
           }
           effects |= bit;
         }
@@ -218,31 +230,35 @@ class GrammarBuilder {
         int to;
         if (effects & kEmit) {
           if (!t.to().empty() && t.to() != proto_.start()) {
-            return ErrorIn(tree, Field(t, "to"), -1,
-                           "a transition that EMITs returns to the start state; "
-                           "leave `to` empty",
-                           here);
+            return ErrorIn(
+                tree, Field(t, "to"), -1,
+                "a transition that EMITs returns to the start state; "
+                "leave `to` empty",
+                here);
           }
           to = g.start_state_;
         } else {
           auto next = state_ids.find(t.to());
           if (next == state_ids.end()) {
-            return ErrorIn(tree, Field(t, "to"), -1,
-                           absl::StrCat("state \"", s.name(), "\": unknown next state \"",
-                                        t.to(), "\""),
-                           here);
+            return ErrorIn(
+                tree, Field(t, "to"), -1,
+                absl::StrCat("state \"", s.name(), "\": unknown next state \"",
+                             t.to(), "\""),
+                here);
           }
           to = next->second;
         }
         int16_t& slot = g.transition_table_[i * g.name_count_ + name->second];
         if (slot >= 0) {
-          return ErrorIn(tree, Field(t, "token"), -1,
-                         absl::StrCat("state \"", s.name(), "\" has two transitions on \"",
-                                      t.token(), "\""),
-                         here);
+          return ErrorIn(
+              tree, Field(t, "token"), -1,
+              absl::StrCat("state \"", s.name(), "\" has two transitions on \"",
+                           t.token(), "\""),
+              here);
         }
         if (g.transitions_.size() >= std::numeric_limits<int16_t>::max()) {
-          return ErrorIn(tree, Field(t, "token"), -1, "too many transitions", here);
+          return ErrorIn(tree, Field(t, "token"), -1, "too many transitions",
+                         here);
         }
         slot = static_cast<int16_t>(g.transitions_.size());
         g.transitions_.push_back(Grammar::Transition{to, effects});
@@ -292,7 +308,8 @@ absl::StatusOr<std::shared_ptr<const Grammar>> Grammar::Parse(
   parser.RecordErrorsTo(&errors);
   parser.WriteLocationsTo(&locations);
   if (!parser.ParseFromString(std::string(text), &proto)) {
-    return absl::InvalidArgumentError(absl::StrCat(source, ":", errors.error()));
+    return absl::InvalidArgumentError(
+        absl::StrCat(source, ":", errors.error()));
   }
   return GrammarBuilder(proto, locations, source).Build();
 }

@@ -34,16 +34,19 @@ void ToProto(absl::Duration d, google::protobuf::Duration& out) {
   out.set_nanos(static_cast<int32_t>(nanos % 1'000'000'000));
 }
 
-absl::StatusOr<std::optional<fsm::GesturePair>> ToObservation(const v1::GestureToken& token) {
+absl::StatusOr<std::optional<fsm::GesturePair>> ToObservation(
+    const v1::GestureToken& token) {
   const v1::Gesture sides[2] = {token.left(), token.right()};
   for (int i = 0; i < 2; ++i) {
     if (!v1::Gesture_IsValid(sides[i])) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "client_token.", i == 0 ? "left" : "right", ": unknown gesture ",
-          static_cast<int>(sides[i]), " (valid: 0-", static_cast<int>(v1::Gesture_MAX), ")"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("client_token.", i == 0 ? "left" : "right",
+                       ": unknown gesture ", static_cast<int>(sides[i]),
+                       " (valid: 0-", static_cast<int>(v1::Gesture_MAX), ")"));
     }
   }
-  if (token.left() == v1::GESTURE_UNSPECIFIED || token.right() == v1::GESTURE_UNSPECIFIED) {
+  if (token.left() == v1::GESTURE_UNSPECIFIED ||
+      token.right() == v1::GESTURE_UNSPECIFIED) {
     return std::nullopt;
   }
   // API values are class id + 1 (GESTURE_UNSPECIFIED is 0).
@@ -51,16 +54,19 @@ absl::StatusOr<std::optional<fsm::GesturePair>> ToObservation(const v1::GestureT
                           static_cast<fsm::Gesture>(token.right() - 1)};
 }
 
-v1::Gesture ToProto(fsm::Gesture g) { return static_cast<v1::Gesture>(static_cast<int>(g) + 1); }
+v1::Gesture ToProto(fsm::Gesture g) {
+  return static_cast<v1::Gesture>(static_cast<int>(g) + 1);
+}
 
-void ToProto(const fsm::Grammar& grammar, int token, v1::InstructionToken& out) {
+void ToProto(const fsm::Grammar& grammar, int token,
+             v1::InstructionToken& out) {
   const fsm::Grammar::Token& t = grammar.token(token);
   out.set_name(t.name);
   out.set_value(t.value);
 }
 
-void ToProto(const fsm::Instruction& in, const fsm::Grammar& grammar, uint64_t sequence,
-             v1::Instruction& out) {
+void ToProto(const fsm::Instruction& in, const fsm::Grammar& grammar,
+             uint64_t sequence, v1::Instruction& out) {
   out.set_instruction_id(in.id);
   out.set_kind(in.kind);
   for (const fsm::Clause& c : in.clauses) {
@@ -77,7 +83,8 @@ void ToProto(const fsm::Instruction& in, const fsm::Grammar& grammar, uint64_t s
   out.set_sequence(sequence);
 }
 
-absl::StatusOr<perception::EncodedImage> ToEncodedImage(const v1::Image& image) {
+absl::StatusOr<perception::EncodedImage> ToEncodedImage(
+    const v1::Image& image) {
   perception::EncodedImage out;
   switch (image.encoding()) {
     case v1::Image::JPEG:
@@ -105,7 +112,8 @@ absl::StatusOr<perception::EncodedImage> ToEncodedImage(const v1::Image& image) 
 }
 
 grpc::Status ToGrpc(const absl::Status& status) {
-  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()));
+  return grpc::Status(static_cast<grpc::StatusCode>(status.code()),
+                      std::string(status.message()));
 }
 
 }  // namespace diverlink::server

@@ -27,12 +27,13 @@ void ToProto(absl::Duration d, google::protobuf::Duration& out);
 // The decoder's observation for a client token: nullopt when a hand is
 // unseen (GESTURE_UNSPECIFIED). INVALID_ARGUMENT for a value outside the
 // Gesture enum.
-absl::StatusOr<std::optional<fsm::GesturePair>> ToObservation(const v1::GestureToken& token);
+absl::StatusOr<std::optional<fsm::GesturePair>> ToObservation(
+    const v1::GestureToken& token);
 v1::Gesture ToProto(fsm::Gesture g);
 
 void ToProto(const fsm::Grammar& grammar, int token, v1::InstructionToken& out);
-void ToProto(const fsm::Instruction& in, const fsm::Grammar& grammar, uint64_t sequence,
-             v1::Instruction& out);
+void ToProto(const fsm::Instruction& in, const fsm::Grammar& grammar,
+             uint64_t sequence, v1::Instruction& out);
 
 // The image as perception's view over the message bytes (no copy).
 // INVALID_ARGUMENT for an unknown encoding.

@@ -16,8 +16,11 @@ void WriteLogLine(char level, const std::string& message);
 
 }  // namespace diverlink::server
 
-#define LOG_INFO(...) ::diverlink::server::WriteLogLine('I', ::absl::StrCat(__VA_ARGS__))
-#define LOG_WARNING(...) ::diverlink::server::WriteLogLine('W', ::absl::StrCat(__VA_ARGS__))
-#define LOG_ERROR(...) ::diverlink::server::WriteLogLine('E', ::absl::StrCat(__VA_ARGS__))
+#define LOG_INFO(...) \
+  ::diverlink::server::WriteLogLine('I', ::absl::StrCat(__VA_ARGS__))
+#define LOG_WARNING(...) \
+  ::diverlink::server::WriteLogLine('W', ::absl::StrCat(__VA_ARGS__))
+#define LOG_ERROR(...) \
+  ::diverlink::server::WriteLogLine('E', ::absl::StrCat(__VA_ARGS__))
 
 #endif  // DIVERLINK_SERVER_LOG_H_

@@ -2,7 +2,8 @@
 //
 // diverlinkd: the diverlink perception server.
 //
-//   diverlinkd [--config=FILE] [--listen=ADDR,...] [--grammar=NAME=PATH,...] ...
+//   diverlinkd [--config=FILE] [--listen=ADDR,...] [--grammar=NAME=PATH,...]
+//   ...
 //
 // Settings come from the built-in defaults, then the config file, then
 // flags. SIGINT or SIGTERM shuts down gracefully.
@@ -19,28 +20,35 @@
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "absl/strings/str_join.h"
-#include "absl/strings/strip.h"
 #include "absl/strings/str_split.h"
+#include "absl/strings/strip.h"
 #include "server/log.h"
 #include "server/server.h"
 
-ABSL_FLAG(std::string, config, "", "Config file (protobuf text, schema server/config.proto).");
+ABSL_FLAG(std::string, config, "",
+          "Config file (protobuf text, schema server/config.proto).");
 ABSL_FLAG(std::vector<std::string>, listen, {"127.0.0.1:50051"},
-          "Comma-separated listen addresses: host:port or unix:/path. Port 0 picks a free port.");
-ABSL_FLAG(std::vector<std::string>, grammar, {},
-          "Comma-separated NAME=PATH grammar files to load besides the built-ins.");
-ABSL_FLAG(std::string, default_grammar, "default", "Grammar of sessions that name none.");
-ABSL_FLAG(int, hold_frames, 10, "Frames a token must be held before it is accepted.");
+          "Comma-separated listen addresses: host:port or unix:/path. Port 0 "
+          "picks a free port.");
+ABSL_FLAG(
+    std::vector<std::string>, grammar, {},
+    "Comma-separated NAME=PATH grammar files to load besides the built-ins.");
+ABSL_FLAG(std::string, default_grammar, "default",
+          "Grammar of sessions that name none.");
+ABSL_FLAG(int, hold_frames, 10,
+          "Frames a token must be held before it is accepted.");
 ABSL_FLAG(absl::Duration, abandon_timeout, absl::Seconds(30),
           "A partial instruction idle this long is abandoned.");
 ABSL_FLAG(int, max_sessions, 64, "Live sessions at most.");
 ABSL_FLAG(absl::Duration, session_ttl, absl::Seconds(60),
           "A detached session is freed after this long.");
-ABSL_FLAG(int64_t, max_frame_bytes, 8 << 20, "Largest encoded image per frame, in bytes.");
+ABSL_FLAG(int64_t, max_frame_bytes, 8 << 20,
+          "Largest encoded image per frame, in bytes.");
 ABSL_FLAG(absl::Duration, shutdown_grace, absl::Seconds(5),
           "On SIGINT/SIGTERM, streams get this long to finish.");
 ABSL_FLAG(std::string, port_file, "",
-          "Write the first bound address's port to this file once serving (for scripts).");
+          "Write the first bound address's port to this file once serving (for "
+          "scripts).");
 
 namespace diverlink::server {
 
@@ -57,7 +65,8 @@ void RecordGivenFlags(int argc, char** argv) {
     absl::string_view arg = argv[i];
     if (arg == "--") break;
     if (!absl::ConsumePrefix(&arg, "--")) absl::ConsumePrefix(&arg, "-");
-    if (arg.size() == absl::string_view(argv[i]).size()) continue;  // Not a flag.
+    if (arg.size() == absl::string_view(argv[i]).size())
+      continue;  // Not a flag.
     GivenFlags().insert(std::string(arg.substr(0, arg.find('='))));
   }
 }
@@ -71,20 +80,28 @@ absl::StatusOr<ServerOptions> OptionsFromFlags() {
   }
   if (Specified("listen")) options.listen = absl::GetFlag(FLAGS_listen);
   for (const std::string& entry : absl::GetFlag(FLAGS_grammar)) {
-    std::vector<std::string> parts = absl::StrSplit(entry, absl::MaxSplits('=', 1));
+    std::vector<std::string> parts =
+        absl::StrSplit(entry, absl::MaxSplits('=', 1));
     if (parts.size() != 2 || parts[0].empty() || parts[1].empty()) {
       return absl::InvalidArgumentError(
           absl::StrCat("--grammar: \"", entry, "\" is not NAME=PATH"));
     }
     options.grammars.push_back({parts[0], parts[1]});
   }
-  if (Specified("default_grammar")) options.default_grammar = absl::GetFlag(FLAGS_default_grammar);
-  if (Specified("hold_frames")) options.hold_frames = absl::GetFlag(FLAGS_hold_frames);
-  if (Specified("abandon_timeout")) options.abandon_timeout = absl::GetFlag(FLAGS_abandon_timeout);
-  if (Specified("max_sessions")) options.max_sessions = absl::GetFlag(FLAGS_max_sessions);
-  if (Specified("session_ttl")) options.session_ttl = absl::GetFlag(FLAGS_session_ttl);
-  if (Specified("max_frame_bytes")) options.max_frame_bytes = absl::GetFlag(FLAGS_max_frame_bytes);
-  if (Specified("shutdown_grace")) options.shutdown_grace = absl::GetFlag(FLAGS_shutdown_grace);
+  if (Specified("default_grammar"))
+    options.default_grammar = absl::GetFlag(FLAGS_default_grammar);
+  if (Specified("hold_frames"))
+    options.hold_frames = absl::GetFlag(FLAGS_hold_frames);
+  if (Specified("abandon_timeout"))
+    options.abandon_timeout = absl::GetFlag(FLAGS_abandon_timeout);
+  if (Specified("max_sessions"))
+    options.max_sessions = absl::GetFlag(FLAGS_max_sessions);
+  if (Specified("session_ttl"))
+    options.session_ttl = absl::GetFlag(FLAGS_session_ttl);
+  if (Specified("max_frame_bytes"))
+    options.max_frame_bytes = absl::GetFlag(FLAGS_max_frame_bytes);
+  if (Specified("shutdown_grace"))
+    options.shutdown_grace = absl::GetFlag(FLAGS_shutdown_grace);
   return options;
 }
 
@@ -109,8 +126,10 @@ int Run() {
     LOG_ERROR("diverlinkd: ", server.status().message());
     return 1;
   }
-  LOG_INFO("diverlinkd listening on ", absl::StrJoin((*server)->addresses(), ", "));
-  if (const std::string port_file = absl::GetFlag(FLAGS_port_file); !port_file.empty()) {
+  LOG_INFO("diverlinkd listening on ",
+           absl::StrJoin((*server)->addresses(), ", "));
+  if (const std::string port_file = absl::GetFlag(FLAGS_port_file);
+      !port_file.empty()) {
     const std::string& first = (*server)->addresses().front();
     std::ofstream(port_file) << first.substr(first.rfind(':') + 1) << "\n";
   }

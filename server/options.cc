@@ -19,7 +19,8 @@ class FirstErrorCollector : public google::protobuf::io::ErrorCollector {
  public:
   void AddError(int line, google::protobuf::io::ColumnNumber column,
                 const std::string& message) override {
-    if (error_.empty()) error_ = absl::StrCat(line + 1, ":", column + 1, ": ", message);
+    if (error_.empty())
+      error_ = absl::StrCat(line + 1, ":", column + 1, ": ", message);
   }
   const std::string& error() const { return error_; }
 
@@ -35,7 +36,8 @@ absl::Duration FromProto(const google::protobuf::Duration& d) {
 
 absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
   std::ifstream in(path, std::ios::binary);
-  if (!in) return absl::NotFoundError(absl::StrCat("cannot read config file ", path));
+  if (!in)
+    return absl::NotFoundError(absl::StrCat("cannot read config file ", path));
   std::ostringstream text;
   text << in.rdbuf();
 
@@ -62,11 +64,16 @@ absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
     if (file.is_relative()) file = dir / file;
     options.grammars.push_back({g.name(), file.string()});
   }
-  if (config.has_default_grammar()) options.default_grammar = config.default_grammar();
-  if (config.has_hold_frames()) options.hold_frames = static_cast<int>(config.hold_frames());
-  if (config.has_abandon_timeout()) options.abandon_timeout = FromProto(config.abandon_timeout());
-  if (config.has_max_sessions()) options.max_sessions = static_cast<int>(config.max_sessions());
-  if (config.has_session_ttl()) options.session_ttl = FromProto(config.session_ttl());
+  if (config.has_default_grammar())
+    options.default_grammar = config.default_grammar();
+  if (config.has_hold_frames())
+    options.hold_frames = static_cast<int>(config.hold_frames());
+  if (config.has_abandon_timeout())
+    options.abandon_timeout = FromProto(config.abandon_timeout());
+  if (config.has_max_sessions())
+    options.max_sessions = static_cast<int>(config.max_sessions());
+  if (config.has_session_ttl())
+    options.session_ttl = FromProto(config.session_ttl());
   if (config.has_max_frame_bytes()) {
     options.max_frame_bytes = static_cast<int64_t>(config.max_frame_bytes());
   }
@@ -77,12 +84,14 @@ absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
     options.max_image_height = static_cast<int>(config.max_image_height());
   }
   if (config.has_max_watchers_per_session()) {
-    options.max_watchers_per_session = static_cast<int>(config.max_watchers_per_session());
+    options.max_watchers_per_session =
+        static_cast<int>(config.max_watchers_per_session());
   }
   if (config.has_watch_queue_size()) {
     options.watch_queue_size = static_cast<int>(config.watch_queue_size());
   }
-  if (config.has_shutdown_grace()) options.shutdown_grace = FromProto(config.shutdown_grace());
+  if (config.has_shutdown_grace())
+    options.shutdown_grace = FromProto(config.shutdown_grace());
   if (absl::Status s = ValidateOptions(options); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
   }
@@ -95,20 +104,26 @@ absl::Status ValidateOptions(const ServerOptions& o) {
     return absl::InvalidArgumentError(absl::StrCat("setting ", what));
   };
   if (o.listen.empty()) return bad("listen: needs at least one address");
-  if (o.hold_frames < 1 || o.hold_frames > 1000) return bad("hold_frames: must be 1-1000");
-  if (o.abandon_timeout <= absl::ZeroDuration()) return bad("abandon_timeout: must be positive");
+  if (o.hold_frames < 1 || o.hold_frames > 1000)
+    return bad("hold_frames: must be 1-1000");
+  if (o.abandon_timeout <= absl::ZeroDuration())
+    return bad("abandon_timeout: must be positive");
   if (o.max_sessions < 1) return bad("max_sessions: must be at least 1");
-  if (o.session_ttl <= absl::ZeroDuration()) return bad("session_ttl: must be positive");
+  if (o.session_ttl <= absl::ZeroDuration())
+    return bad("session_ttl: must be positive");
   if (o.max_frame_bytes < 1024 || o.max_frame_bytes > (int64_t{256} << 20)) {
     return bad("max_frame_bytes: must be 1 KiB-256 MiB");
   }
-  if (o.max_image_width < 1 || o.max_image_height < 1 || o.max_image_width > 16384 ||
-      o.max_image_height > 16384) {
+  if (o.max_image_width < 1 || o.max_image_height < 1 ||
+      o.max_image_width > 16384 || o.max_image_height > 16384) {
     return bad("max_image_width/height: must be 1-16384");
   }
-  if (o.max_watchers_per_session < 0) return bad("max_watchers_per_session: must be >= 0");
-  if (o.watch_queue_size < 1) return bad("watch_queue_size: must be at least 1");
-  if (o.shutdown_grace < absl::ZeroDuration()) return bad("shutdown_grace: must be >= 0");
+  if (o.max_watchers_per_session < 0)
+    return bad("max_watchers_per_session: must be >= 0");
+  if (o.watch_queue_size < 1)
+    return bad("watch_queue_size: must be at least 1");
+  if (o.shutdown_grace < absl::ZeroDuration())
+    return bad("shutdown_grace: must be >= 0");
   return absl::OkStatus();
 }
 

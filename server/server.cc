@@ -28,12 +28,15 @@ void RemoveStaleUnixSocket(const std::string& address) {
   if (!absl::StartsWith(address, "unix:")) return;
   std::string path = address.substr(5);
   struct stat st;
-  if (::lstat(path.c_str(), &st) == 0 && S_ISSOCK(st.st_mode)) ::unlink(path.c_str());
+  if (::lstat(path.c_str(), &st) == 0 && S_ISSOCK(st.st_mode))
+    ::unlink(path.c_str());
 }
 
 bool IsLoopback(const std::string& address) {
-  return absl::StartsWith(address, "unix:") || absl::StartsWith(address, "127.") ||
-         absl::StartsWith(address, "localhost:") || absl::StartsWith(address, "[::1]:");
+  return absl::StartsWith(address, "unix:") ||
+         absl::StartsWith(address, "127.") ||
+         absl::StartsWith(address, "localhost:") ||
+         absl::StartsWith(address, "[::1]:");
 }
 
 // "host:port" with the picked port in place of port 0.
@@ -45,7 +48,8 @@ std::string WithPort(const std::string& address, int port) {
 
 }  // namespace
 
-absl::StatusOr<SessionDefaults> LoadSessionDefaults(const ServerOptions& options) {
+absl::StatusOr<SessionDefaults> LoadSessionDefaults(
+    const ServerOptions& options) {
   SessionDefaults d;
   for (const std::string& name : fsm::BuiltinGrammarNames()) {
     auto g = fsm::LoadBuiltinGrammar(name);
@@ -59,7 +63,8 @@ absl::StatusOr<SessionDefaults> LoadSessionDefaults(const ServerOptions& options
   }
   if (!d.grammars.contains(options.default_grammar)) {
     return absl::InvalidArgumentError(
-        absl::StrCat("setting default_grammar: no grammar named \"", options.default_grammar, "\""));
+        absl::StrCat("setting default_grammar: no grammar named \"",
+                     options.default_grammar, "\""));
   }
   d.default_grammar = options.default_grammar;
   d.decoder.hold_frames = options.hold_frames;
@@ -72,7 +77,8 @@ absl::StatusOr<SessionDefaults> LoadSessionDefaults(const ServerOptions& options
   return d;
 }
 
-DiverLinkServer::DiverLinkServer(const ServerOptions& options, SessionDefaults defaults)
+DiverLinkServer::DiverLinkServer(const ServerOptions& options,
+                                 SessionDefaults defaults)
     : options_(options),
       registry_(defaults, options.max_sessions, options.session_ttl),
       service_(registry_, defaults) {}
@@ -83,13 +89,15 @@ absl::StatusOr<std::unique_ptr<DiverLinkServer>> DiverLinkServer::Start(
   auto defaults = LoadSessionDefaults(options);
   if (!defaults.ok()) return defaults.status();
 
-  std::unique_ptr<DiverLinkServer> server(new DiverLinkServer(options, *std::move(defaults)));
+  std::unique_ptr<DiverLinkServer> server(
+      new DiverLinkServer(options, *std::move(defaults)));
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   // Frames up to max_frame_bytes get a per-frame error when too big; only a
   // message far beyond it is refused by the transport (ending the stream).
-  const int64_t transport_limit = std::min<int64_t>(2 * options.max_frame_bytes + (1 << 20), INT32_MAX);
+  const int64_t transport_limit =
+      std::min<int64_t>(2 * options.max_frame_bytes + (1 << 20), INT32_MAX);
   builder.SetMaxReceiveMessageSize(static_cast<int>(transport_limit));
   // Without this, a second server could bind the same port and steal half
   // the connections.
@@ -98,26 +106,31 @@ absl::StatusOr<std::unique_ptr<DiverLinkServer>> DiverLinkServer::Start(
   for (size_t i = 0; i < options.listen.size(); ++i) {
     const std::string& address = options.listen[i];
     if (!IsLoopback(address)) {
-      LOG_WARNING("listening on ", address, " without TLS: anyone who reaches it can use it");
+      LOG_WARNING("listening on ", address,
+                  " without TLS: anyone who reaches it can use it");
     }
     RemoveStaleUnixSocket(address);
-    builder.AddListeningPort(address, grpc::InsecureServerCredentials(), &ports[i]);
+    builder.AddListeningPort(address, grpc::InsecureServerCredentials(),
+                             &ports[i]);
   }
   builder.RegisterService(&server->service_);
   server->server_ = builder.BuildAndStart();
   if (!server->server_) {
-    return absl::UnavailableError(absl::StrCat("cannot listen on ", absl::StrJoin(options.listen, ", ")));
+    return absl::UnavailableError(
+        absl::StrCat("cannot listen on ", absl::StrJoin(options.listen, ", ")));
   }
   for (size_t i = 0; i < options.listen.size(); ++i) {
     if (ports[i] == 0) {
       server->server_->Shutdown();
       server->server_->Wait();
       server->server_.reset();
-      return absl::UnavailableError(absl::StrCat("cannot listen on ", options.listen[i]));
+      return absl::UnavailableError(
+          absl::StrCat("cannot listen on ", options.listen[i]));
     }
     server->addresses_.push_back(WithPort(options.listen[i], ports[i]));
   }
-  grpc::HealthCheckServiceInterface* health = server->server_->GetHealthCheckService();
+  grpc::HealthCheckServiceInterface* health =
+      server->server_->GetHealthCheckService();
   health->SetServingStatus(kServiceName, true);
   health->SetServingStatus(true);
   server->reaper_ = std::thread([s = server.get()] { s->ReapLoop(); });
@@ -125,8 +138,8 @@ absl::StatusOr<std::unique_ptr<DiverLinkServer>> DiverLinkServer::Start(
 }
 
 void DiverLinkServer::ReapLoop() {
-  const absl::Duration period =
-      std::clamp(options_.session_ttl / 4, absl::Milliseconds(50), absl::Seconds(1));
+  const absl::Duration period = std::clamp(
+      options_.session_ttl / 4, absl::Milliseconds(50), absl::Seconds(1));
   while (!stop_reaper_.WaitForNotificationWithTimeout(period)) {
     if (int freed = registry_.Reap(absl::Now()); freed > 0) {
       LOG_INFO("freed ", freed, " expired session", freed == 1 ? "" : "s");
@@ -137,8 +150,8 @@ void DiverLinkServer::ReapLoop() {
 void DiverLinkServer::Shutdown() {
   if (shut_down_ || !server_) return;
   shut_down_ = true;
-  LOG_INFO("shutting down: streams have ", absl::FormatDuration(options_.shutdown_grace),
-           " to finish");
+  LOG_INFO("shutting down: streams have ",
+           absl::FormatDuration(options_.shutdown_grace), " to finish");
   server_->GetHealthCheckService()->Shutdown();
   service_.StartDraining();
   // Streams end after their current frame; a stream whose robot sends

@@ -23,14 +23,16 @@ namespace diverlink::server {
 
 // Loads the built-in grammars and the files `options` names; a file may
 // replace a built-in. Errors carry file:line:column.
-absl::StatusOr<SessionDefaults> LoadSessionDefaults(const ServerOptions& options);
+absl::StatusOr<SessionDefaults> LoadSessionDefaults(
+    const ServerOptions& options);
 
 class DiverLinkServer {
  public:
   // Validates options, loads grammars and starts serving. INVALID_ARGUMENT
   // for bad settings or grammar files, UNAVAILABLE when an address cannot be
   // bound.
-  static absl::StatusOr<std::unique_ptr<DiverLinkServer>> Start(const ServerOptions& options);
+  static absl::StatusOr<std::unique_ptr<DiverLinkServer>> Start(
+      const ServerOptions& options);
 
   DiverLinkServer(const DiverLinkServer&) = delete;
   DiverLinkServer& operator=(const DiverLinkServer&) = delete;

@@ -19,8 +19,9 @@ constexpr char kNamePrefix[] = "sessions/";
 constexpr absl::Duration kWatchPoll = absl::Milliseconds(100);
 
 grpc::Status Draining() {
-  return grpc::Status(grpc::StatusCode::UNAVAILABLE,
-                      "the server is shutting down; reconnect to resume the session");
+  return grpc::Status(
+      grpc::StatusCode::UNAVAILABLE,
+      "the server is shutting down; reconnect to resume the session");
 }
 
 }  // namespace
@@ -42,34 +43,40 @@ class DiverLinkService::StreamScope {
 
 bool DiverLinkService::WaitForStreamsToEnd(absl::Time deadline) {
   absl::MutexLock lock(&mu_);
-  auto none = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return active_streams_ == 0; };
+  auto none = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    return active_streams_ == 0;
+  };
   return mu_.AwaitWithDeadline(absl::Condition(&none), deadline);
 }
 
-DiverLinkService::DiverLinkService(SessionRegistry& registry, SessionDefaults analysis_defaults)
+DiverLinkService::DiverLinkService(SessionRegistry& registry,
+                                   SessionDefaults analysis_defaults)
     : registry_(registry), analysis_defaults_(std::move(analysis_defaults)) {}
 
 grpc::Status DiverLinkService::StreamSession(
     grpc::ServerContext* context,
-    grpc::ServerReaderWriter<v1::StreamSessionResponse, v1::StreamSessionRequest>* stream) {
+    grpc::ServerReaderWriter<v1::StreamSessionResponse,
+                             v1::StreamSessionRequest>* stream) {
   StreamScope scope(*this);
   if (draining_.load()) return Draining();
   v1::StreamSessionRequest request;
-  if (!stream->Read(&request)) return grpc::Status::OK;  // Client left before opening.
+  if (!stream->Read(&request))
+    return grpc::Status::OK;  // Client left before opening.
   if (!request.has_open()) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                         "the first message of a stream must be `open`");
   }
-  auto attachment =
-      registry_.Open(request.open(), [context] { context->TryCancel(); }, absl::Now());
+  auto attachment = registry_.Open(
+      request.open(), [context] { context->TryCancel(); }, absl::Now());
   if (!attachment.ok()) {
-    LOG_INFO("open refused for session \"", request.open().session_id(), "\" from ",
-             context->peer(), ": ", attachment.status().ToString());
+    LOG_INFO("open refused for session \"", request.open().session_id(),
+             "\" from ", context->peer(), ": ", attachment.status().ToString());
     return ToGrpc(attachment.status());
   }
   Session& session = *attachment->session;
-  LOG_INFO(attachment->resumed ? "resumed" : "opened", " session ", session.id(), " for robot \"",
-           request.open().robot().robot_id(), "\" from ", context->peer());
+  LOG_INFO(attachment->resumed ? "resumed" : "opened", " session ",
+           session.id(), " for robot \"", request.open().robot().robot_id(),
+           "\" from ", context->peer());
 
   v1::StreamSessionResponse response;
   v1::SessionOpened* opened = response.mutable_opened();
@@ -86,7 +93,8 @@ grpc::Status DiverLinkService::StreamSession(
     } else {
       result->Clear();
       result->mutable_status()->set_code(grpc::StatusCode::INVALID_ARGUMENT);
-      result->mutable_status()->set_message("expected a frame: the session is already open");
+      result->mutable_status()->set_message(
+          "expected a frame: the session is already open");
     }
     writing = stream->Write(response);
     if (draining_.load()) {
@@ -95,18 +103,20 @@ grpc::Status DiverLinkService::StreamSession(
     }
   }
   registry_.Detach(*attachment, absl::Now());
-  LOG_INFO("stream of session ", session.id(), " ended", context->IsCancelled() ? " (cancelled)" : "");
+  LOG_INFO("stream of session ", session.id(), " ended",
+           context->IsCancelled() ? " (cancelled)" : "");
   return status;
 }
 
-grpc::Status DiverLinkService::AnalyzeImage(grpc::ServerContext*,
-                                            const v1::AnalyzeImageRequest* request,
-                                            v1::AnalyzeImageResponse* response) {
+grpc::Status DiverLinkService::AnalyzeImage(
+    grpc::ServerContext*, const v1::AnalyzeImageRequest* request,
+    v1::AnalyzeImageResponse* response) {
   // One frame through a throwaway session: the same checks and pipelines as
   // a stream, with no state kept.
   v1::OpenSession open;
   *open.mutable_pipelines() = request->pipelines();
-  auto session = Session::Create("analyze", open, analysis_defaults_, absl::Now());
+  auto session =
+      Session::Create("analyze", open, analysis_defaults_, absl::Now());
   if (!session.ok()) return ToGrpc(session.status());
   if (!request->has_image()) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "image: required");
@@ -121,28 +131,32 @@ grpc::Status DiverLinkService::AnalyzeImage(grpc::ServerContext*,
   }
   *response->mutable_divers() = result.divers();
   *response->mutable_hands() = result.hands();
-  if (result.has_observed_token()) *response->mutable_token() = result.observed_token();
+  if (result.has_observed_token())
+    *response->mutable_token() = result.observed_token();
   *response->mutable_timings() = result.timings();
   response->set_width(result.image_width());
   response->set_height(result.image_height());
   return grpc::Status::OK;
 }
 
-absl::StatusOr<std::shared_ptr<Session>> DiverLinkService::FindByName(const std::string& name) {
+absl::StatusOr<std::shared_ptr<Session>> DiverLinkService::FindByName(
+    const std::string& name) {
   if (!absl::StartsWith(name, kNamePrefix)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("name: \"", name, "\" is not of the form sessions/{session_id}"));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "name: \"", name, "\" is not of the form sessions/{session_id}"));
   }
   return registry_.Find(name.substr(sizeof(kNamePrefix) - 1), absl::Now());
 }
 
-grpc::Status DiverLinkService::ListSessions(grpc::ServerContext*,
-                                            const v1::ListSessionsRequest* request,
-                                            v1::ListSessionsResponse* response) {
+grpc::Status DiverLinkService::ListSessions(
+    grpc::ServerContext*, const v1::ListSessionsRequest* request,
+    v1::ListSessionsResponse* response) {
   if (request->page_size() < 0) {
-    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "page_size: must not be negative");
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "page_size: must not be negative");
   }
-  const int page_size = request->page_size() == 0 ? 100 : std::min(request->page_size(), 1000);
+  const int page_size =
+      request->page_size() == 0 ? 100 : std::min(request->page_size(), 1000);
   // The page token is the last id of the previous page: stable while
   // sessions come and go.
   const std::string& after = request->page_token();
@@ -168,17 +182,19 @@ grpc::Status DiverLinkService::GetSession(grpc::ServerContext*,
   return grpc::Status::OK;
 }
 
-grpc::Status DiverLinkService::UpdateSession(grpc::ServerContext*,
-                                             const v1::UpdateSessionRequest* request,
-                                             v1::Session* response) {
+grpc::Status DiverLinkService::UpdateSession(
+    grpc::ServerContext*, const v1::UpdateSessionRequest* request,
+    v1::Session* response) {
   auto session = FindByName(request->session().name());
   if (!session.ok()) return ToGrpc(session.status());
   if (request->update_mask().paths_size() == 0) {
-    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "update_mask: names no field");
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "update_mask: names no field");
   }
   std::vector<std::string> paths(request->update_mask().paths().begin(),
                                  request->update_mask().paths().end());
-  if (absl::Status s = (*session)->UpdateDecoder(request->session().decoder_config(), paths);
+  if (absl::Status s =
+          (*session)->UpdateDecoder(request->session().decoder_config(), paths);
       !s.ok()) {
     return ToGrpc(s);
   }
@@ -186,9 +202,9 @@ grpc::Status DiverLinkService::UpdateSession(grpc::ServerContext*,
   return grpc::Status::OK;
 }
 
-grpc::Status DiverLinkService::ResetSession(grpc::ServerContext* context,
-                                            const v1::ResetSessionRequest* request,
-                                            v1::Session* response) {
+grpc::Status DiverLinkService::ResetSession(
+    grpc::ServerContext* context, const v1::ResetSessionRequest* request,
+    v1::Session* response) {
   auto session = FindByName(request->name());
   if (!session.ok()) return ToGrpc(session.status());
   (*session)->Reset();
@@ -197,9 +213,9 @@ grpc::Status DiverLinkService::ResetSession(grpc::ServerContext* context,
   return grpc::Status::OK;
 }
 
-grpc::Status DiverLinkService::CloseSession(grpc::ServerContext* context,
-                                            const v1::CloseSessionRequest* request,
-                                            google::protobuf::Empty*) {
+grpc::Status DiverLinkService::CloseSession(
+    grpc::ServerContext* context, const v1::CloseSessionRequest* request,
+    google::protobuf::Empty*) {
   if (!absl::StartsWith(request->name(), kNamePrefix)) {
     return ToGrpc(FindByName(request->name()).status());
   }
@@ -209,16 +225,17 @@ grpc::Status DiverLinkService::CloseSession(grpc::ServerContext* context,
   return grpc::Status::OK;
 }
 
-grpc::Status DiverLinkService::WatchSession(grpc::ServerContext* context,
-                                            const v1::WatchSessionRequest* request,
-                                            grpc::ServerWriter<v1::WatchSessionResponse>* writer) {
+grpc::Status DiverLinkService::WatchSession(
+    grpc::ServerContext* context, const v1::WatchSessionRequest* request,
+    grpc::ServerWriter<v1::WatchSessionResponse>* writer) {
   StreamScope scope(*this);
   if (draining_.load()) return Draining();
   auto session = FindByName(request->name());
   if (!session.ok()) return ToGrpc(session.status());
   if (request->has_preview()) {
-    return grpc::Status(grpc::StatusCode::UNIMPLEMENTED,
-                        "preview: JPEG previews are not available in this server");
+    return grpc::Status(
+        grpc::StatusCode::UNIMPLEMENTED,
+        "preview: JPEG previews are not available in this server");
   }
   auto watcher = (*session)->AddWatcher();
   if (!watcher.ok()) return ToGrpc(watcher.status());
@@ -233,8 +250,10 @@ grpc::Status DiverLinkService::WatchSession(grpc::ServerContext* context,
       break;
     }
     const WatchQueue::PopResult got = (*watcher)->Pop(kWatchPoll, response);
-    if (got == WatchQueue::PopResult::kClosed) break;  // Session closed or expired.
-    if (got == WatchQueue::PopResult::kResult) writing = writer->Write(response);
+    if (got == WatchQueue::PopResult::kClosed)
+      break;  // Session closed or expired.
+    if (got == WatchQueue::PopResult::kResult)
+      writing = writer->Write(response);
   }
   (*session)->RemoveWatcher(*watcher);
   return status;

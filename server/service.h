@@ -14,7 +14,6 @@
 #include <atomic>
 
 #include "absl/synchronization/mutex.h"
-
 #include "diverlink/v1/diverlink.grpc.pb.h"
 #include "server/session_registry.h"
 
@@ -22,7 +21,8 @@ namespace diverlink::server {
 
 class DiverLinkService final : public v1::DiverLink::Service {
  public:
-  DiverLinkService(SessionRegistry& registry, SessionDefaults analysis_defaults);
+  DiverLinkService(SessionRegistry& registry,
+                   SessionDefaults analysis_defaults);
 
   // Asks every stream and watch to end after its current message; new
   // streams are refused with UNAVAILABLE.
@@ -34,23 +34,29 @@ class DiverLinkService final : public v1::DiverLink::Service {
 
   grpc::Status StreamSession(
       grpc::ServerContext* context,
-      grpc::ServerReaderWriter<v1::StreamSessionResponse, v1::StreamSessionRequest>* stream)
-      override;
-  grpc::Status AnalyzeImage(grpc::ServerContext* context, const v1::AnalyzeImageRequest* request,
+      grpc::ServerReaderWriter<v1::StreamSessionResponse,
+                               v1::StreamSessionRequest>* stream) override;
+  grpc::Status AnalyzeImage(grpc::ServerContext* context,
+                            const v1::AnalyzeImageRequest* request,
                             v1::AnalyzeImageResponse* response) override;
-  grpc::Status ListSessions(grpc::ServerContext* context, const v1::ListSessionsRequest* request,
+  grpc::Status ListSessions(grpc::ServerContext* context,
+                            const v1::ListSessionsRequest* request,
                             v1::ListSessionsResponse* response) override;
-  grpc::Status GetSession(grpc::ServerContext* context, const v1::GetSessionRequest* request,
+  grpc::Status GetSession(grpc::ServerContext* context,
+                          const v1::GetSessionRequest* request,
                           v1::Session* response) override;
   grpc::Status UpdateSession(grpc::ServerContext* context,
                              const v1::UpdateSessionRequest* request,
                              v1::Session* response) override;
-  grpc::Status ResetSession(grpc::ServerContext* context, const v1::ResetSessionRequest* request,
+  grpc::Status ResetSession(grpc::ServerContext* context,
+                            const v1::ResetSessionRequest* request,
                             v1::Session* response) override;
-  grpc::Status CloseSession(grpc::ServerContext* context, const v1::CloseSessionRequest* request,
+  grpc::Status CloseSession(grpc::ServerContext* context,
+                            const v1::CloseSessionRequest* request,
                             google::protobuf::Empty* response) override;
-  grpc::Status WatchSession(grpc::ServerContext* context, const v1::WatchSessionRequest* request,
-                            grpc::ServerWriter<v1::WatchSessionResponse>* writer) override;
+  grpc::Status WatchSession(
+      grpc::ServerContext* context, const v1::WatchSessionRequest* request,
+      grpc::ServerWriter<v1::WatchSessionResponse>* writer) override;
 
  private:
   // The session a resource name ("sessions/{id}") names.

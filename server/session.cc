@@ -16,12 +16,13 @@ constexpr size_t kFrameRateWindow = 32;
 
 absl::Status CheckPipelines(const v1::PipelineConfig& p) {
   if (!v1::DiverDetector_IsValid(p.diver_detector())) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("pipelines.diver_detector: unknown value ", p.diver_detector()));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "pipelines.diver_detector: unknown value ", p.diver_detector()));
   }
   if (!v1::GestureRecognizer_IsValid(p.gesture_recognizer())) {
     return absl::InvalidArgumentError(
-        absl::StrCat("pipelines.gesture_recognizer: unknown value ", p.gesture_recognizer()));
+        absl::StrCat("pipelines.gesture_recognizer: unknown value ",
+                     p.gesture_recognizer()));
   }
   if (!v1::MarkerMode_IsValid(p.marker_mode())) {
     return absl::InvalidArgumentError(
@@ -37,13 +38,17 @@ absl::Status CheckPipelines(const v1::PipelineConfig& p) {
   }
   if (p.gesture_recognizer() != v1::GESTURE_RECOGNIZER_UNSPECIFIED &&
       p.gesture_recognizer() != v1::GESTURE_RECOGNIZER_NONE) {
-    return absl::UnimplementedError(absl::StrCat(
-        "gesture recognizer ", v1::GestureRecognizer_Name(p.gesture_recognizer()),
-        " is not available in this server; send client_token or use GESTURE_RECOGNIZER_NONE"));
+    return absl::UnimplementedError(
+        absl::StrCat("gesture recognizer ",
+                     v1::GestureRecognizer_Name(p.gesture_recognizer()),
+                     " is not available in this server; send client_token or "
+                     "use GESTURE_RECOGNIZER_NONE"));
   }
-  if (p.marker_mode() == v1::MARKER_MODE_MARKERS_ONLY || p.marker_mode() == v1::MARKER_MODE_BOTH) {
-    return absl::UnimplementedError(absl::StrCat(
-        "marker mode ", v1::MarkerMode_Name(p.marker_mode()), " is not available in this server"));
+  if (p.marker_mode() == v1::MARKER_MODE_MARKERS_ONLY ||
+      p.marker_mode() == v1::MARKER_MODE_BOTH) {
+    return absl::UnimplementedError(
+        absl::StrCat("marker mode ", v1::MarkerMode_Name(p.marker_mode()),
+                     " is not available in this server"));
   }
   return absl::OkStatus();
 }
@@ -70,52 +75,60 @@ void SetStatus(v1::FrameResult& result, const absl::Status& status) {
 
 }  // namespace
 
-absl::StatusOr<std::shared_ptr<Session>> Session::Create(std::string id,
-                                                         const v1::OpenSession& open,
-                                                         const SessionDefaults& defaults,
-                                                         absl::Time now) {
+absl::StatusOr<std::shared_ptr<Session>> Session::Create(
+    std::string id, const v1::OpenSession& open,
+    const SessionDefaults& defaults, absl::Time now) {
   if (absl::Status s = CheckPipelines(open.pipelines()); !s.ok()) return s;
 
   const v1::DecoderConfig& dc = open.decoder();
   std::string grammar_name;
   std::shared_ptr<const fsm::Grammar> grammar;
   if (!dc.grammar_text().empty()) {
-    auto parsed = fsm::Grammar::Parse(dc.grammar_text(), "decoder.grammar_text");
+    auto parsed =
+        fsm::Grammar::Parse(dc.grammar_text(), "decoder.grammar_text");
     if (!parsed.ok()) return parsed.status();
     grammar = *std::move(parsed);
     grammar_name = grammar->name();
   } else {
-    grammar_name = dc.grammar_name().empty() ? defaults.default_grammar : dc.grammar_name();
+    grammar_name = dc.grammar_name().empty() ? defaults.default_grammar
+                                             : dc.grammar_name();
     auto it = defaults.grammars.find(grammar_name);
     if (it == defaults.grammars.end()) {
       std::string known;
-      for (const auto& [name, g] : defaults.grammars) absl::StrAppend(&known, known.empty() ? "" : ", ", name);
-      return absl::NotFoundError(absl::StrCat("decoder.grammar_name: no grammar named \"",
-                                              grammar_name, "\" (known: ", known, ")"));
+      for (const auto& [name, g] : defaults.grammars)
+        absl::StrAppend(&known, known.empty() ? "" : ", ", name);
+      return absl::NotFoundError(
+          absl::StrCat("decoder.grammar_name: no grammar named \"",
+                       grammar_name, "\" (known: ", known, ")"));
     }
     grammar = it->second;
   }
 
   fsm::DecoderOptions options = defaults.decoder;
   if (dc.hold_frames() > 1000) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("decoder.hold_frames: ", dc.hold_frames(), " is above 1000"));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "decoder.hold_frames: ", dc.hold_frames(), " is above 1000"));
   }
-  if (dc.hold_frames() > 0) options.hold_frames = static_cast<int>(dc.hold_frames());
+  if (dc.hold_frames() > 0)
+    options.hold_frames = static_cast<int>(dc.hold_frames());
   if (dc.has_abandon_timeout()) {
     const absl::Duration t = FromProto(dc.abandon_timeout());
     if (t < absl::ZeroDuration()) {
-      return absl::InvalidArgumentError("decoder.abandon_timeout: must not be negative");
+      return absl::InvalidArgumentError(
+          "decoder.abandon_timeout: must not be negative");
     }
     if (t > absl::ZeroDuration()) options.abandon_timeout = t;
   }
-  return std::shared_ptr<Session>(new Session(std::move(id), open, std::move(grammar_name),
-                                              std::move(grammar), options, defaults, now));
+  return std::shared_ptr<Session>(
+      new Session(std::move(id), open, std::move(grammar_name),
+                  std::move(grammar), options, defaults, now));
 }
 
-Session::Session(std::string id, const v1::OpenSession& open, std::string grammar_name,
-                 std::shared_ptr<const fsm::Grammar> grammar, fsm::DecoderOptions options,
-                 const SessionDefaults& defaults, absl::Time now)
+Session::Session(std::string id, const v1::OpenSession& open,
+                 std::string grammar_name,
+                 std::shared_ptr<const fsm::Grammar> grammar,
+                 fsm::DecoderOptions options, const SessionDefaults& defaults,
+                 absl::Time now)
     : id_(std::move(id)),
       robot_(open.robot()),
       pipelines_(EffectivePipelines(open.pipelines())),
@@ -131,22 +144,25 @@ Session::~Session() { Close(); }
 
 absl::Status Session::CheckFrame(const v1::Frame& frame) const {
   if (last_sequence_ && frame.sequence() <= *last_sequence_) {
-    return absl::InvalidArgumentError(absl::StrCat("frame sequence ", frame.sequence(),
-                                                   " is not after the last accepted frame ",
-                                                   *last_sequence_));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "frame sequence ", frame.sequence(),
+        " is not after the last accepted frame ", *last_sequence_));
   }
-  if (frame.has_image() && static_cast<int64_t>(frame.image().data().size()) > max_frame_bytes_) {
-    return absl::InvalidArgumentError(absl::StrCat("image of ", frame.image().data().size(),
-                                                   " bytes exceeds max_frame_bytes ",
-                                                   max_frame_bytes_));
+  if (frame.has_image() &&
+      static_cast<int64_t>(frame.image().data().size()) > max_frame_bytes_) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("image of ", frame.image().data().size(),
+                     " bytes exceeds max_frame_bytes ", max_frame_bytes_));
   }
   return absl::OkStatus();
 }
 
-void Session::ProcessFrame(const v1::Frame& frame, absl::Time received, v1::FrameResult& result) {
+void Session::ProcessFrame(const v1::Frame& frame, absl::Time received,
+                           v1::FrameResult& result) {
   result.Clear();
   result.set_sequence(frame.sequence());
-  const absl::Time capture_time = frame.has_capture_time() ? FromProto(frame.capture_time()) : received;
+  const absl::Time capture_time =
+      frame.has_capture_time() ? FromProto(frame.capture_time()) : received;
   ToProto(capture_time, *result.mutable_capture_time());
 
   absl::MutexLock lock(&mu_);
@@ -167,14 +183,17 @@ void Session::ProcessFrame(const v1::Frame& frame, absl::Time received, v1::Fram
     const absl::Time start = absl::Now();
     auto encoded = ToEncodedImage(frame.image());
     absl::StatusOr<cv::Mat> image =
-        encoded.ok() ? perception::DecodeImage(*encoded, image_limits_) : encoded.status();
+        encoded.ok() ? perception::DecodeImage(*encoded, image_limits_)
+                     : encoded.status();
     if (image.ok()) {
       result.set_image_width(static_cast<uint32_t>(image->cols));
       result.set_image_height(static_cast<uint32_t>(image->rows));
     } else {
-      status = absl::Status(image.status().code(), absl::StrCat("image: ", image.status().message()));
+      status = absl::Status(image.status().code(),
+                            absl::StrCat("image: ", image.status().message()));
     }
-    ToProto(absl::Now() - start, *result.mutable_timings()->mutable_image_decode());
+    ToProto(absl::Now() - start,
+            *result.mutable_timings()->mutable_image_decode());
     // The diver detector and gesture recognizer run on `image` here once the
     // server provides them; the session has already refused to open with any.
   }
@@ -221,19 +240,24 @@ void Session::ProcessFrame(const v1::Frame& frame, absl::Time received, v1::Fram
         case fsm::EventKind::kInstructionAbandoned:
           e->set_kind(v1::DecoderEvent::INSTRUCTION_ABANDONED);
           e->set_partial_text(step.abandoned_text);
-          stats_.set_instructions_abandoned(stats_.instructions_abandoned() + 1);
+          stats_.set_instructions_abandoned(stats_.instructions_abandoned() +
+                                            1);
           break;
       }
-      if (ev.token != fsm::Grammar::kNone) ToProto(grammar, ev.token, *e->mutable_token());
+      if (ev.token != fsm::Grammar::kNone)
+        ToProto(grammar, ev.token, *e->mutable_token());
     }
     if (step.emitted) {
-      ToProto(*step.emitted, grammar, frame.sequence(), *result.mutable_instruction());
+      ToProto(*step.emitted, grammar, frame.sequence(),
+              *result.mutable_instruction());
       stats_.set_instructions_emitted(stats_.instructions_emitted() + 1);
       recent_instructions_.push_back(result.instruction());
-      if (recent_instructions_.size() > kRecentInstructions) recent_instructions_.pop_front();
+      if (recent_instructions_.size() > kRecentInstructions)
+        recent_instructions_.pop_front();
     }
     FillDecoderState(*result.mutable_decoder());
-    ToProto(absl::Now() - decode_start, *result.mutable_timings()->mutable_decoder());
+    ToProto(absl::Now() - decode_start,
+            *result.mutable_timings()->mutable_decoder());
   }
 
   const absl::Duration total = absl::Now() - received;
@@ -249,13 +273,15 @@ void Session::RecordFrameRate(absl::Time received) {
   stats_.set_frames_per_second(
       recent_frames_.size() < 2 || span <= absl::ZeroDuration()
           ? 0.0f
-          : static_cast<float>((recent_frames_.size() - 1) / absl::ToDoubleSeconds(span)));
+          : static_cast<float>((recent_frames_.size() - 1) /
+                               absl::ToDoubleSeconds(span)));
 }
 
 void Session::FillDecoderState(v1::DecoderState& out) const {
   const fsm::Grammar& grammar = decoder_.grammar();
   out.set_state(grammar.state_name(decoder_.state()));
-  for (int token : decoder_.accepted_tokens()) ToProto(grammar, token, *out.add_accepted_tokens());
+  for (int token : decoder_.accepted_tokens())
+    ToProto(grammar, token, *out.add_accepted_tokens());
   if (decoder_.held_token() != fsm::Grammar::kNone) {
     ToProto(grammar, decoder_.held_token(), *out.mutable_held_token());
     out.set_held_frames(static_cast<uint32_t>(decoder_.held_frames()));
@@ -264,16 +290,19 @@ void Session::FillDecoderState(v1::DecoderState& out) const {
   out.set_hold_frames(static_cast<uint32_t>(decoder_.options().hold_frames));
 }
 
-absl::StatusOr<uint64_t> Session::Attach(std::function<void()> cancel, bool take_over) {
+absl::StatusOr<uint64_t> Session::Attach(std::function<void()> cancel,
+                                         bool take_over) {
   std::function<void()> cancel_old;
   uint64_t token;
   {
     absl::MutexLock lock(&mu_);
-    if (closed_) return absl::NotFoundError(absl::StrCat("session ", id_, " was closed"));
+    if (closed_)
+      return absl::NotFoundError(absl::StrCat("session ", id_, " was closed"));
     if (attached_token_ != 0) {
       if (!take_over) {
         return absl::AlreadyExistsError(absl::StrCat(
-            "session ", id_, " is attached to another stream; set take_over to replace it"));
+            "session ", id_,
+            " is attached to another stream; set take_over to replace it"));
       }
       cancel_old = std::move(cancel_stream_);
     }
@@ -331,13 +360,15 @@ absl::Status Session::UpdateDecoder(const v1::DecoderConfig& update,
   for (const std::string& path : paths) {
     if (path == "decoder_config.hold_frames") {
       if (update.hold_frames() < 1 || update.hold_frames() > 1000) {
-        return absl::InvalidArgumentError("decoder_config.hold_frames: must be 1-1000");
+        return absl::InvalidArgumentError(
+            "decoder_config.hold_frames: must be 1-1000");
       }
       options.hold_frames = static_cast<int>(update.hold_frames());
     } else if (path == "decoder_config.abandon_timeout") {
       const absl::Duration t = FromProto(update.abandon_timeout());
       if (t <= absl::ZeroDuration()) {
-        return absl::InvalidArgumentError("decoder_config.abandon_timeout: must be positive");
+        return absl::InvalidArgumentError(
+            "decoder_config.abandon_timeout: must be positive");
       }
       options.abandon_timeout = t;
     } else {
@@ -353,10 +384,12 @@ absl::Status Session::UpdateDecoder(const v1::DecoderConfig& update,
 
 absl::StatusOr<std::shared_ptr<WatchQueue>> Session::AddWatcher() {
   absl::MutexLock lock(&mu_);
-  if (closed_) return absl::NotFoundError(absl::StrCat("session ", id_, " was closed"));
+  if (closed_)
+    return absl::NotFoundError(absl::StrCat("session ", id_, " was closed"));
   if (static_cast<int>(watchers_.size()) >= max_watchers_) {
-    return absl::ResourceExhaustedError(absl::StrCat(
-        "session ", id_, " already has ", watchers_.size(), " watchers (max_watchers_per_session)"));
+    return absl::ResourceExhaustedError(
+        absl::StrCat("session ", id_, " already has ", watchers_.size(),
+                     " watchers (max_watchers_per_session)"));
   }
   watchers_.push_back(std::make_shared<WatchQueue>(watch_queue_size_));
   return watchers_.back();
@@ -364,14 +397,16 @@ absl::StatusOr<std::shared_ptr<WatchQueue>> Session::AddWatcher() {
 
 void Session::RemoveWatcher(const std::shared_ptr<WatchQueue>& watcher) {
   absl::MutexLock lock(&mu_);
-  watchers_.erase(std::remove(watchers_.begin(), watchers_.end(), watcher), watchers_.end());
+  watchers_.erase(std::remove(watchers_.begin(), watchers_.end(), watcher),
+                  watchers_.end());
 }
 
 void Session::Snapshot(v1::Session& out) const {
   absl::MutexLock lock(&mu_);
   out.set_name(absl::StrCat("sessions/", id_));
   out.set_session_id(id_);
-  out.set_state(attached_token_ != 0 ? v1::Session::ATTACHED : v1::Session::DETACHED);
+  out.set_state(attached_token_ != 0 ? v1::Session::ATTACHED
+                                     : v1::Session::DETACHED);
   *out.mutable_robot() = robot_;
   *out.mutable_pipelines() = pipelines_;
   v1::DecoderConfig* dc = out.mutable_decoder_config();
@@ -390,9 +425,10 @@ void Session::Snapshot(v1::Session& out) const {
   const uint64_t processed = stats_.frames_received();
   if (processed > 0) {
     ToProto(latency_sum_ / static_cast<int64_t>(processed),
-                    *out.mutable_stats()->mutable_mean_latency());
+            *out.mutable_stats()->mutable_mean_latency());
   }
-  for (const v1::Instruction& i : recent_instructions_) *out.add_recent_instructions() = i;
+  for (const v1::Instruction& i : recent_instructions_)
+    *out.add_recent_instructions() = i;
   out.set_watcher_count(static_cast<uint32_t>(watchers_.size()));
 }
 

@@ -47,8 +47,8 @@ class Session {
   // bad grammar or setting, NOT_FOUND for an unknown grammar name,
   // UNIMPLEMENTED for a pipeline this server does not provide.
   static absl::StatusOr<std::shared_ptr<Session>> Create(
-      std::string id, const v1::OpenSession& open, const SessionDefaults& defaults,
-      absl::Time now);
+      std::string id, const v1::OpenSession& open,
+      const SessionDefaults& defaults, absl::Time now);
 
   Session(const Session&) = delete;
   Session& operator=(const Session&) = delete;
@@ -58,7 +58,8 @@ class Session {
 
   // Processes one frame into `result` (cleared first). A bad frame gets a
   // non-OK result status and changes no state. Watchers get a copy.
-  void ProcessFrame(const v1::Frame& frame, absl::Time received, v1::FrameResult& result);
+  void ProcessFrame(const v1::Frame& frame, absl::Time received,
+                    v1::FrameResult& result);
 
   // Attaches a stream; `cancel` ends it when another stream takes over or the
   // session is closed. Returns a token for Detach, or ALREADY_EXISTS when a
@@ -74,7 +75,8 @@ class Session {
   // Drops any partial instruction; the next result reports DECODER_RESET.
   void Reset();
   // Applies the decoder settings of `update` named by `paths`.
-  absl::Status UpdateDecoder(const v1::DecoderConfig& update, const std::vector<std::string>& paths);
+  absl::Status UpdateDecoder(const v1::DecoderConfig& update,
+                             const std::vector<std::string>& paths);
 
   // Registers a watcher; RESOURCE_EXHAUSTED at the watcher cap.
   absl::StatusOr<std::shared_ptr<WatchQueue>> AddWatcher();
@@ -85,11 +87,14 @@ class Session {
 
  private:
   Session(std::string id, const v1::OpenSession& open, std::string grammar_name,
-          std::shared_ptr<const fsm::Grammar> grammar, fsm::DecoderOptions options,
-          const SessionDefaults& defaults, absl::Time now);
+          std::shared_ptr<const fsm::Grammar> grammar,
+          fsm::DecoderOptions options, const SessionDefaults& defaults,
+          absl::Time now);
 
-  absl::Status CheckFrame(const v1::Frame& frame) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  void FillDecoderState(v1::DecoderState& out) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  absl::Status CheckFrame(const v1::Frame& frame) const
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void FillDecoderState(v1::DecoderState& out) const
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void RecordFrameRate(absl::Time received) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const std::string id_;

@@ -15,14 +15,16 @@ namespace diverlink::server {
 bool IsValidSessionId(const std::string& id) {
   if (id.empty() || id.size() > 128) return false;
   for (char c : id) {
-    if (!absl::ascii_isalnum(static_cast<unsigned char>(c)) && c != '.' && c != '_' && c != '-') {
+    if (!absl::ascii_isalnum(static_cast<unsigned char>(c)) && c != '.' &&
+        c != '_' && c != '-') {
       return false;
     }
   }
   return true;
 }
 
-SessionRegistry::SessionRegistry(SessionDefaults defaults, int max_sessions, absl::Duration ttl)
+SessionRegistry::SessionRegistry(SessionDefaults defaults, int max_sessions,
+                                 absl::Duration ttl)
     : defaults_(std::move(defaults)), max_sessions_(max_sessions), ttl_(ttl) {}
 
 std::string SessionRegistry::NewId() {
@@ -32,9 +34,8 @@ std::string SessionRegistry::NewId() {
   return absl::StrFormat("s-%016x-%d", rng(), ++id_counter_);
 }
 
-absl::StatusOr<SessionRegistry::Attachment> SessionRegistry::Open(const v1::OpenSession& open,
-                                                                  std::function<void()> cancel,
-                                                                  absl::Time now) {
+absl::StatusOr<SessionRegistry::Attachment> SessionRegistry::Open(
+    const v1::OpenSession& open, std::function<void()> cancel, absl::Time now) {
   if (!open.session_id().empty() && !IsValidSessionId(open.session_id())) {
     return absl::InvalidArgumentError(absl::StrCat(
         "open.session_id: \"", absl::CEscape(open.session_id().substr(0, 140)),
@@ -55,9 +56,9 @@ absl::StatusOr<SessionRegistry::Attachment> SessionRegistry::Open(const v1::Open
     id = NewId();
   }
   if (static_cast<int>(sessions_.size()) >= max_sessions_) {
-    return absl::ResourceExhaustedError(
-        absl::StrCat("the server has ", sessions_.size(), " live sessions (max_sessions ",
-                     max_sessions_, "); close one or wait for a detached one to expire"));
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "the server has ", sessions_.size(), " live sessions (max_sessions ",
+        max_sessions_, "); close one or wait for a detached one to expire"));
   }
   auto session = Session::Create(id, open, defaults_, now);
   if (!session.ok()) return session.status();
@@ -71,8 +72,8 @@ void SessionRegistry::Detach(const Attachment& attachment, absl::Time now) {
   attachment.session->Detach(attachment.token, now, ttl_);
 }
 
-absl::StatusOr<std::shared_ptr<Session>> SessionRegistry::Find(const std::string& id,
-                                                               absl::Time now) {
+absl::StatusOr<std::shared_ptr<Session>> SessionRegistry::Find(
+    const std::string& id, absl::Time now) {
   absl::MutexLock lock(&mu_);
   auto it = sessions_.find(id);
   if (it == sessions_.end() || it->second->Expired(now)) {
@@ -95,7 +96,8 @@ absl::Status SessionRegistry::Close(const std::string& id) {
   {
     absl::MutexLock lock(&mu_);
     auto it = sessions_.find(id);
-    if (it == sessions_.end()) return absl::NotFoundError(absl::StrCat("no live session \"", id, "\""));
+    if (it == sessions_.end())
+      return absl::NotFoundError(absl::StrCat("no live session \"", id, "\""));
     session = std::move(it->second);
     sessions_.erase(it);
   }
@@ -103,7 +105,8 @@ absl::Status SessionRegistry::Close(const std::string& id) {
   return absl::OkStatus();
 }
 
-void SessionRegistry::ReapLocked(absl::Time now, std::vector<std::shared_ptr<Session>>& freed) {
+void SessionRegistry::ReapLocked(absl::Time now,
+                                 std::vector<std::shared_ptr<Session>>& freed) {
   for (auto it = sessions_.begin(); it != sessions_.end();) {
     if (it->second->Expired(now)) {
       freed.push_back(std::move(it->second));

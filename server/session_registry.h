@@ -25,7 +25,8 @@ namespace diverlink::server {
 
 class SessionRegistry {
  public:
-  SessionRegistry(SessionDefaults defaults, int max_sessions, absl::Duration ttl);
+  SessionRegistry(SessionDefaults defaults, int max_sessions,
+                  absl::Duration ttl);
 
   SessionRegistry(const SessionRegistry&) = delete;
   SessionRegistry& operator=(const SessionRegistry&) = delete;
@@ -41,14 +42,15 @@ class SessionRegistry {
   // INVALID_ARGUMENT for a bad id, ALREADY_EXISTS when attached elsewhere
   // (without take_over), RESOURCE_EXHAUSTED at the session cap, or whatever
   // Session::Create refuses.
-  absl::StatusOr<Attachment> Open(const v1::OpenSession& open, std::function<void()> cancel,
-                                  absl::Time now);
+  absl::StatusOr<Attachment> Open(const v1::OpenSession& open,
+                                  std::function<void()> cancel, absl::Time now);
 
   // The stream of `attachment` ended; its session waits `ttl` for a resume.
   void Detach(const Attachment& attachment, absl::Time now);
 
   // NOT_FOUND when there is no live session `id`.
-  absl::StatusOr<std::shared_ptr<Session>> Find(const std::string& id, absl::Time now);
+  absl::StatusOr<std::shared_ptr<Session>> Find(const std::string& id,
+                                                absl::Time now);
 
   // Live sessions, ordered by id.
   std::vector<std::shared_ptr<Session>> List(absl::Time now);
@@ -73,7 +75,8 @@ class SessionRegistry {
   const int max_sessions_;
   const absl::Duration ttl_;
   mutable absl::Mutex mu_;
-  std::map<std::string, std::shared_ptr<Session>> sessions_ ABSL_GUARDED_BY(mu_);
+  std::map<std::string, std::shared_ptr<Session>> sessions_
+      ABSL_GUARDED_BY(mu_);
   uint64_t id_counter_ ABSL_GUARDED_BY(mu_) = 0;
 };
 

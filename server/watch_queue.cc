@@ -19,7 +19,8 @@ void WatchQueue::Close() {
   closed_ = true;
 }
 
-WatchQueue::PopResult WatchQueue::Pop(absl::Duration timeout, v1::WatchSessionResponse& out) {
+WatchQueue::PopResult WatchQueue::Pop(absl::Duration timeout,
+                                      v1::WatchSessionResponse& out) {
   absl::MutexLock lock(&mu_);
   auto ready = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     return !queue_.empty() || closed_;

@@ -39,10 +39,12 @@ class Driver {
   void Frame(std::optional<GesturePair> obs) {
     Step step = decoder_.Observe(obs, now_);
     now_ += absl::Milliseconds(100);
-    for (int i = 0; i < step.event_count; ++i) events.push_back(step.events[i].kind);
+    for (int i = 0; i < step.event_count; ++i)
+      events.push_back(step.events[i].kind);
     if (step.emitted) instructions.push_back(step.emitted->Text());
     if (!step.abandoned_text.empty()) abandoned.push_back(step.abandoned_text);
-    last_emitted = step.emitted ? std::optional<Instruction>(*step.emitted) : last_emitted;
+    last_emitted =
+        step.emitted ? std::optional<Instruction>(*step.emitted) : last_emitted;
   }
   void Hold(GesturePair p, int frames) {
     for (int i = 0; i < frames; ++i) Frame(p);
@@ -160,7 +162,8 @@ TEST(DecoderTest, HoldOneFrameShortAcceptsNothing) {
     }
     Driver exact(DefaultGrammar(), hold);
     exact.Sign(SixInstructions()[0].tokens, hold);
-    EXPECT_THAT(exact.instructions, ElementsAre("STOP HOVER 50s GO")) << "hold " << hold;
+    EXPECT_THAT(exact.instructions, ElementsAre("STOP HOVER 50s GO"))
+        << "hold " << hold;
   }
 }
 
@@ -211,7 +214,8 @@ TEST(DecoderTest, OffGrammarTokenIsIgnoredAndKeepsTheInstruction) {
   // GO right after STOP has no transition; {3,3} is no token at all.
   d.Hold(P(G::kOk, G::kOk), 25);
   d.Hold(P(G::kThree, G::kThree), 25);
-  EXPECT_THAT(d.events, ElementsAre(EventKind::kTokenAccepted, EventKind::kTokenIgnored));
+  EXPECT_THAT(d.events,
+              ElementsAre(EventKind::kTokenAccepted, EventKind::kTokenIgnored));
   EXPECT_EQ(d.decoder_.PartialText(), "STOP");
   d.Sign({P(G::kFive, G::kFive), P(G::kOk, G::kOk)}, 10);
   EXPECT_THAT(d.instructions, ElementsAre("STOP HOVER GO"));
@@ -219,11 +223,17 @@ TEST(DecoderTest, OffGrammarTokenIsIgnoredAndKeepsTheInstruction) {
 
 TEST(DecoderTest, LongHoldAcceptsOnceAndReleaseAllowsAgain) {
   auto g = Grammar::Parse(R"pb(
-    name: "count" start: "S"
-    token { name: "X" left: ONE right: ONE }
-    token { name: "END" left: OK right: OK }
-    state { name: "S" on { token: "X" to: "S" } on { token: "END" effects: EMIT } }
-  )pb", "count");
+                            name: "count"
+                            start: "S"
+                            token { name: "X" left: ONE right: ONE }
+                            token { name: "END" left: OK right: OK }
+                            state {
+                              name: "S"
+                              on { token: "X" to: "S" }
+                              on { token: "END" effects: EMIT }
+                            }
+                          )pb",
+                          "count");
   ASSERT_TRUE(g.ok()) << g.status();
   Driver d(*g, 3);
   d.Hold(P(G::kOne, G::kOne), 12);
@@ -259,7 +269,8 @@ TEST(DecoderTest, PartialInstructionIsAbandonedAfterTimeout) {
 
 TEST(DecoderTest, TimeoutIsConfigurable) {
   Driver d(DefaultGrammar(), 2);
-  d.decoder_.set_options({.hold_frames = 2, .abandon_timeout = absl::Seconds(5)});
+  d.decoder_.set_options(
+      {.hold_frames = 2, .abandon_timeout = absl::Seconds(5)});
   d.Sign({P(G::kZero, G::kZero)}, 2);
   d.Wait(absl::Seconds(6));
   d.Nothing(1);

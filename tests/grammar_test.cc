@@ -21,8 +21,8 @@ using ::testing::StartsWith;
 TEST(GrammarTest, ShippedGrammarFilesLoadAndMatchTheBuiltins) {
   EXPECT_THAT(BuiltinGrammarNames(), ElementsAre("default", "menu"));
   for (const std::string name : {"default", "menu"}) {
-    const std::string path =
-        std::string(DIVERLINK_SOURCE_DIR) + "/config/grammar/" + name + ".textproto";
+    const std::string path = std::string(DIVERLINK_SOURCE_DIR) +
+                             "/config/grammar/" + name + ".textproto";
     auto file = Grammar::LoadFile(path);
     ASSERT_TRUE(file.ok()) << file.status();
     auto builtin = LoadBuiltinGrammar(name);
@@ -57,13 +57,15 @@ TEST(GrammarTest, DefaultGrammarMapsEveryPairOfTheSpec) {
 }
 
 TEST(GrammarTest, UnknownBuiltinIsNotFound) {
-  EXPECT_EQ(LoadBuiltinGrammar("nope").status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(LoadBuiltinGrammar("nope").status().code(),
+            absl::StatusCode::kNotFound);
 }
 
 TEST(GrammarTest, MissingFileIsNotFoundAndNamesThePath) {
   auto g = Grammar::LoadFile("/nonexistent/g.textproto");
   EXPECT_EQ(g.status().code(), absl::StatusCode::kNotFound);
-  EXPECT_THAT(std::string(g.status().message()), HasSubstr("/nonexistent/g.textproto"));
+  EXPECT_THAT(std::string(g.status().message()),
+              HasSubstr("/nonexistent/g.textproto"));
 }
 
 struct BadGrammar {
@@ -82,8 +84,10 @@ TEST_P(MalformedGrammarTest, IsRefusedWithLineAndColumn) {
   auto g = Grammar::Parse(bad.text, "g.textproto");
   ASSERT_FALSE(g.ok()) << bad.what;
   EXPECT_EQ(g.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_THAT(std::string(g.status().message()), StartsWith(bad.error)) << g.status();
-  EXPECT_THAT(std::string(g.status().message()), HasSubstr(bad.detail)) << g.status();
+  EXPECT_THAT(std::string(g.status().message()), StartsWith(bad.error))
+      << g.status();
+  EXPECT_THAT(std::string(g.status().message()), HasSubstr(bad.detail))
+      << g.status();
 }
 
 constexpr char kHeader[] = "name: \"g\"\nstart: \"S\"\n";
@@ -91,52 +95,68 @@ constexpr char kHeader[] = "name: \"g\"\nstart: \"S\"\n";
 INSTANTIATE_TEST_SUITE_P(
     Faults, MalformedGrammarTest,
     ::testing::Values(
-        BadGrammar{"syntax", "name: \"g\"\nstart \"S\"\n", "g.textproto:2:7:", "Expected"},
-        BadGrammar{"unknown field", "name: \"g\"\nbogus: 1\n", "g.textproto:2:6:", "bogus"},
+        BadGrammar{"syntax", "name: \"g\"\nstart \"S\"\n",
+                   "g.textproto:2:7:", "Expected"},
+        BadGrammar{"unknown field", "name: \"g\"\nbogus: 1\n",
+                   "g.textproto:2:6:", "bogus"},
         BadGrammar{"unknown gesture",
                    "name: \"g\"\ntoken { name: \"A\" left: FIST right: OK }\n",
                    "g.textproto:2:30:", "FIST"},
         BadGrammar{"duplicate pair",
-                   "name: \"g\"\nstart: \"S\"\ntoken { name: \"A\" left: OK right: OK }\n"
+                   "name: \"g\"\nstart: \"S\"\ntoken { name: \"A\" left: OK "
+                   "right: OK }\n"
                    "token { name: \"B\" left: OK right: OK }\n"
                    "state { name: \"S\" }\n",
                    "g.textproto:4:", "already shows token \"A\""},
-        BadGrammar{"unknown token in transition",
-                   "name: \"g\"\nstart: \"S\"\ntoken { name: \"A\" left: OK right: OK }\n"
-                   "state {\n  name: \"S\"\n  on { token: \"B\" to: \"S\" }\n}\n",
-                   "g.textproto:6:8:", "unknown token \"B\""},
-        BadGrammar{"unknown next state",
-                   "name: \"g\"\nstart: \"S\"\ntoken { name: \"A\" left: OK right: OK }\n"
-                   "state {\n  name: \"S\"\n  on { token: \"A\" to: \"T\" }\n}\n",
-                   "g.textproto:6:", "unknown next state \"T\""},
+        BadGrammar{
+            "unknown token in transition",
+            "name: \"g\"\nstart: \"S\"\ntoken { name: \"A\" left: OK right: OK "
+            "}\n"
+            "state {\n  name: \"S\"\n  on { token: \"B\" to: \"S\" }\n}\n",
+            "g.textproto:6:8:", "unknown token \"B\""},
+        BadGrammar{
+            "unknown next state",
+            "name: \"g\"\nstart: \"S\"\ntoken { name: \"A\" left: OK right: OK "
+            "}\n"
+            "state {\n  name: \"S\"\n  on { token: \"A\" to: \"T\" }\n}\n",
+            "g.textproto:6:", "unknown next state \"T\""},
         BadGrammar{"missing start state",
-                   "name: \"g\"\nstart: \"X\"\ntoken { name: \"A\" left: OK right: OK }\n"
+                   "name: \"g\"\nstart: \"X\"\ntoken { name: \"A\" left: OK "
+                   "right: OK }\n"
                    "state { name: \"S\" }\n",
                    "g.textproto:2:1:", "start state \"X\""},
         BadGrammar{"duration on a token without value",
-                   "name: \"g\"\nstart: \"S\"\ntoken { name: \"A\" left: OK right: OK }\n"
-                   "state {\n  name: \"S\"\n  on { token: \"A\" to: \"S\" effects: SET_DURATION }\n}\n",
+                   "name: \"g\"\nstart: \"S\"\ntoken { name: \"A\" left: OK "
+                   "right: OK }\n"
+                   "state {\n  name: \"S\"\n  on { token: \"A\" to: \"S\" "
+                   "effects: SET_DURATION }\n}\n",
                    "g.textproto:6:", "carries no value"},
         BadGrammar{"emit with a next state",
-                   "name: \"g\"\nstart: \"S\"\ntoken { name: \"A\" left: OK right: OK }\n"
+                   "name: \"g\"\nstart: \"S\"\ntoken { name: \"A\" left: OK "
+                   "right: OK }\n"
                    "state { name: \"S\" }\nstate { name: \"T\" }\n"
-                   "state {\n  name: \"U\"\n  on { token: \"A\" to: \"T\" effects: EMIT }\n}\n",
+                   "state {\n  name: \"U\"\n  on { token: \"A\" to: \"T\" "
+                   "effects: EMIT }\n}\n",
                    "g.textproto:8:", "returns to the start state"},
         BadGrammar{"two transitions on one token",
-                   "name: \"g\"\nstart: \"S\"\ntoken { name: \"A\" left: OK right: OK }\n"
+                   "name: \"g\"\nstart: \"S\"\ntoken { name: \"A\" left: OK "
+                   "right: OK }\n"
                    "state {\n  name: \"S\"\n  on { token: \"A\" to: \"S\" }\n"
                    "  on { token: \"A\" to: \"S\" }\n}\n",
                    "g.textproto:7:", "two transitions on \"A\""},
         BadGrammar{"duplicate state",
-                   "name: \"g\"\nstart: \"S\"\ntoken { name: \"A\" left: OK right: OK }\n"
+                   "name: \"g\"\nstart: \"S\"\ntoken { name: \"A\" left: OK "
+                   "right: OK }\n"
                    "state { name: \"S\" }\nstate { name: \"S\" }\n",
                    "g.textproto:5:", "defined twice"},
         BadGrammar{"mixed valued and plain pairs of one name",
-                   "name: \"g\"\nstart: \"S\"\ntoken { name: \"N\" left: OK right: OK }\n"
+                   "name: \"g\"\nstart: \"S\"\ntoken { name: \"N\" left: OK "
+                   "right: OK }\n"
                    "token { name: \"N\" left: OK right: ONE value: 1 }\n"
                    "state { name: \"S\" }\n",
                    "g.textproto:4:", "either every pair"},
-        BadGrammar{"no name", "start: \"S\"\n", "g.textproto", "grammar needs a name"},
+        BadGrammar{"no name", "start: \"S\"\n", "g.textproto",
+                   "grammar needs a name"},
         BadGrammar{"no tokens", kHeader, "g.textproto", "defines no token"}),
     [](const ::testing::TestParamInfo<BadGrammar>& param_info) {
       std::string name = param_info.param.what;

@@ -24,9 +24,10 @@ std::string ConfigFile(const std::string& text) {
 
 TEST(OptionsTest, ShippedExampleConfigHoldsTheBuiltInDefaults) {
   ServerOptions from_file;
-  ASSERT_TRUE(
-      ApplyConfigFile(std::string(DIVERLINK_SOURCE_DIR) + "/config/diverlinkd.textproto", from_file)
-          .ok());
+  ASSERT_TRUE(ApplyConfigFile(std::string(DIVERLINK_SOURCE_DIR) +
+                                  "/config/diverlinkd.textproto",
+                              from_file)
+                  .ok());
   const ServerOptions defaults;
   EXPECT_EQ(from_file.listen, defaults.listen);
   EXPECT_EQ(from_file.default_grammar, defaults.default_grammar);
@@ -37,15 +38,16 @@ TEST(OptionsTest, ShippedExampleConfigHoldsTheBuiltInDefaults) {
   EXPECT_EQ(from_file.max_frame_bytes, defaults.max_frame_bytes);
   EXPECT_EQ(from_file.max_image_width, defaults.max_image_width);
   EXPECT_EQ(from_file.max_image_height, defaults.max_image_height);
-  EXPECT_EQ(from_file.max_watchers_per_session, defaults.max_watchers_per_session);
+  EXPECT_EQ(from_file.max_watchers_per_session,
+            defaults.max_watchers_per_session);
   EXPECT_EQ(from_file.watch_queue_size, defaults.watch_queue_size);
   EXPECT_EQ(from_file.shutdown_grace, defaults.shutdown_grace);
   EXPECT_TRUE(from_file.grammars.empty());
 }
 
 TEST(OptionsTest, ConfigOverridesOnlyWhatItSetsAndResolvesGrammarPaths) {
-  const std::string path =
-      ConfigFile("hold_frames: 2\ngrammar { name: \"lab\" path: \"lab.textproto\" }\n");
+  const std::string path = ConfigFile(
+      "hold_frames: 2\ngrammar { name: \"lab\" path: \"lab.textproto\" }\n");
   ServerOptions options;
   options.max_sessions = 7;
   ASSERT_TRUE(ApplyConfigFile(path, options).ok());
@@ -53,14 +55,16 @@ TEST(OptionsTest, ConfigOverridesOnlyWhatItSetsAndResolvesGrammarPaths) {
   EXPECT_EQ(options.max_sessions, 7);
   ASSERT_EQ(options.grammars.size(), 1u);
   EXPECT_EQ(options.grammars[0].name, "lab");
-  EXPECT_EQ(options.grammars[0].path, path.substr(0, path.rfind('/')) + "/lab.textproto");
+  EXPECT_EQ(options.grammars[0].path,
+            path.substr(0, path.rfind('/')) + "/lab.textproto");
 }
 
 TEST(OptionsTest, BadValuesAreNamedWithTheFile) {
   ServerOptions options;
   absl::Status s = ApplyConfigFile(ConfigFile("hold_frames: 0\n"), options);
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_THAT(std::string(s.message()), HasSubstr("c.textproto: setting hold_frames"));
+  EXPECT_THAT(std::string(s.message()),
+              HasSubstr("c.textproto: setting hold_frames"));
 
   // The failed file changed nothing.
   EXPECT_EQ(options.hold_frames, ServerOptions().hold_frames);
@@ -71,7 +75,8 @@ TEST(OptionsTest, BadValuesAreNamedWithTheFile) {
   s = ApplyConfigFile(ConfigFile("session_ttl { seconds: -1 }\n"), options);
   EXPECT_THAT(std::string(s.message()), HasSubstr("session_ttl"));
 
-  EXPECT_EQ(ApplyConfigFile("/nonexistent.textproto", options).code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(ApplyConfigFile("/nonexistent.textproto", options).code(),
+            absl::StatusCode::kNotFound);
 }
 
 }  // namespace

@@ -36,7 +36,9 @@ using ::testing::IsEmpty;
 
 constexpr int kGrpcInvalidArgument = 3;
 
-void WriteFile(const std::string& path, const std::string& text) { std::ofstream(path) << text; }
+void WriteFile(const std::string& path, const std::string& text) {
+  std::ofstream(path) << text;
+}
 
 v1::GestureToken Pair(v1::Gesture l, v1::Gesture r) {
   v1::GestureToken t;
@@ -48,16 +50,19 @@ v1::GestureToken Pair(v1::Gesture l, v1::Gesture r) {
 // Frames that hold each token `hold` frames with one empty frame before it.
 class FrameMaker {
  public:
-  explicit FrameMaker(uint64_t first_sequence = 1) : sequence_(first_sequence) {}
+  explicit FrameMaker(uint64_t first_sequence = 1)
+      : sequence_(first_sequence) {}
   v1::Frame Next(const v1::GestureToken* token) {
     v1::Frame f;
     f.set_sequence(sequence_++);
-    *f.mutable_capture_time() = google::protobuf::util::TimeUtil::MillisecondsToTimestamp(
-        1'800'000'000'000 + static_cast<int64_t>(sequence_) * 100);
+    *f.mutable_capture_time() =
+        google::protobuf::util::TimeUtil::MillisecondsToTimestamp(
+            1'800'000'000'000 + static_cast<int64_t>(sequence_) * 100);
     if (token) *f.mutable_client_token() = *token;
     return f;
   }
-  std::vector<v1::Frame> Sign(const std::vector<v1::GestureToken>& tokens, int hold) {
+  std::vector<v1::Frame> Sign(const std::vector<v1::GestureToken>& tokens,
+                              int hold) {
     std::vector<v1::Frame> out;
     for (const v1::GestureToken& t : tokens) {
       out.push_back(Next(nullptr));
@@ -113,11 +118,13 @@ class ServerTest : public ::testing::Test {
   }
 
   void SetUp() override {
-    channel_ = grpc::CreateChannel(server_->address(), grpc::InsecureChannelCredentials());
+    channel_ = grpc::CreateChannel(server_->address(),
+                                   grpc::InsecureChannelCredentials());
     stub_ = v1::DiverLink::NewStub(channel_);
   }
 
-  std::unique_ptr<SessionStream> Open(const std::string& id, int hold = 10, bool take_over = false) {
+  std::unique_ptr<SessionStream> Open(const std::string& id, int hold = 10,
+                                      bool take_over = false) {
     v1::OpenSession open;
     open.set_session_id(id);
     open.mutable_robot()->set_robot_id("aqua-test");
@@ -129,7 +136,8 @@ class ServerTest : public ::testing::Test {
   }
 
   // Sends frames one by one; returns the instruction texts emitted.
-  std::vector<std::string> SendAll(SessionStream& s, const std::vector<v1::Frame>& frames) {
+  std::vector<std::string> SendAll(SessionStream& s,
+                                   const std::vector<v1::Frame>& frames) {
     std::vector<std::string> texts;
     for (const v1::Frame& f : frames) {
       auto r = s.Send(f);
@@ -164,10 +172,12 @@ TEST_F(ServerTest, SixInstructionsComeBackStructuredAndInOrder) {
   ASSERT_NE(stream, nullptr);
   EXPECT_FALSE(stream->opened().resumed());
   EXPECT_EQ(stream->opened().session().name(), "sessions/six");
-  EXPECT_EQ(stream->opened().session().decoder_config().grammar_name(), "default");
+  EXPECT_EQ(stream->opened().session().decoder_config().grammar_name(),
+            "default");
 
   client::ScriptOptions options;
-  const std::vector<v1::Frame> frames = client::ScriptFrames(client::SixTestInstructions(), options);
+  const std::vector<v1::Frame> frames =
+      client::ScriptFrames(client::SixTestInstructions(), options);
   // Pipelined: all frames go out before results are read; each still gets
   // exactly one result, in order.
   std::thread writer([&] {
@@ -188,7 +198,8 @@ TEST_F(ServerTest, SixInstructionsComeBackStructuredAndInOrder) {
   for (const auto& i : instructions) texts.push_back(i.text());
   EXPECT_THAT(texts, ElementsAre("STOP HOVER 50s GO", "CONTD SNAP 20s GO",
                                  "CONTD PARAM 3 DECREASE GO", "STOP EXEC 1 GO",
-                                 "STOP EXEC 2 AND SNAP GO", "STOP SNAP 50s AND FOLLOW GO"));
+                                 "STOP EXEC 2 AND SNAP GO",
+                                 "STOP SNAP 50s AND FOLLOW GO"));
   ASSERT_EQ(instructions.size(), 6u);
   for (size_t i = 0; i < instructions.size(); ++i) {
     EXPECT_EQ(instructions[i].instruction_id(), i + 1);
@@ -219,7 +230,8 @@ TEST_F(ServerTest, BadFramesGetTheirErrorAndTheSessionCarriesOn) {
 
   // Two frames of HOVER, then bad frames, then the third HOVER frame: bad
   // frames are not frames of anything, so the hold goes on.
-  ASSERT_THAT(SendAll(*stream, {maker.Next(&kHover), maker.Next(&kHover)}), IsEmpty());
+  ASSERT_THAT(SendAll(*stream, {maker.Next(&kHover), maker.Next(&kHover)}),
+              IsEmpty());
   struct Bad {
     const char* what;
     v1::Frame frame;
@@ -266,7 +278,8 @@ TEST_F(ServerTest, BadFramesGetTheirErrorAndTheSessionCarriesOn) {
   {
     v1::Frame f = maker.Next(&kHover);
     f.set_sequence(2);  // Long accepted already.
-    bad.push_back({"out of sequence", f, "is not after the last accepted frame"});
+    bad.push_back(
+        {"out of sequence", f, "is not after the last accepted frame"});
   }
   for (const Bad& b : bad) {
     auto r = stream->Send(b.frame);
@@ -285,7 +298,8 @@ TEST_F(ServerTest, BadFramesGetTheirErrorAndTheSessionCarriesOn) {
   ASSERT_EQ(third->events_size(), 1);
   EXPECT_EQ(third->events(0).kind(), v1::DecoderEvent::TOKEN_ACCEPTED);
   EXPECT_EQ(third->events(0).token().name(), "HOVER");
-  EXPECT_THAT(SendAll(*stream, maker.Sign({kNum5, kGo}, 3)), ElementsAre("STOP HOVER 50s GO"));
+  EXPECT_THAT(SendAll(*stream, maker.Sign({kNum5, kGo}, 3)),
+              ElementsAre("STOP HOVER 50s GO"));
 
   v1::Session session;
   ASSERT_TRUE(GetSession("bad-frames", &session).ok());
@@ -338,7 +352,8 @@ TEST_F(ServerTest, ReconnectWithinTtlResumesTheHalfSignedInstruction) {
   ASSERT_EQ(state.accepted_tokens_size(), 2);
   EXPECT_EQ(state.accepted_tokens(0).name(), "STOP");
   EXPECT_EQ(state.accepted_tokens(1).name(), "HOVER");
-  EXPECT_THAT(SendAll(*stream, maker.Sign({kNum5, kGo}, 3)), ElementsAre("STOP HOVER 50s GO"));
+  EXPECT_THAT(SendAll(*stream, maker.Sign({kNum5, kGo}, 3)),
+              ElementsAre("STOP HOVER 50s GO"));
 }
 
 TEST_F(ServerTest, AbruptlyDroppedStreamAlsoResumes) {
@@ -355,8 +370,10 @@ TEST_F(ServerTest, AbruptlyDroppedStreamAlsoResumes) {
     v1::OpenSession open;
     open.set_session_id("dropped");
     auto s = SessionStream::Open(*stub_, open, absl::Seconds(30));
-    if (s.ok()) again = *std::move(s);
-    else absl::SleepFor(absl::Milliseconds(20));
+    if (s.ok())
+      again = *std::move(s);
+    else
+      absl::SleepFor(absl::Milliseconds(20));
   }
   ASSERT_NE(again, nullptr);
   EXPECT_TRUE(again->opened().resumed());
@@ -378,7 +395,8 @@ TEST_F(ServerTest, SecondStreamIsRefusedUnlessItTakesOver) {
   auto second = Open("taken", 3, /*take_over=*/true);
   ASSERT_NE(second, nullptr);
   EXPECT_TRUE(second->opened().resumed());
-  EXPECT_THAT(SendAll(*second, maker.Sign({kHover, kGo}, 3)), ElementsAre("STOP HOVER GO"));
+  EXPECT_THAT(SendAll(*second, maker.Sign({kHover, kGo}, 3)),
+              ElementsAre("STOP HOVER GO"));
   // The old stream was cancelled.
   v1::FrameResult r;
   EXPECT_FALSE(first->Write(maker.Next(nullptr)) && first->Read(r));
@@ -395,34 +413,40 @@ TEST_F(ServerTest, OpenErrorsAreClear) {
   {
     v1::OpenSession o;
     o.set_session_id("has space");
-    cases.push_back({"bad id", o, absl::StatusCode::kInvalidArgument, "session_id"});
+    cases.push_back(
+        {"bad id", o, absl::StatusCode::kInvalidArgument, "session_id"});
   }
   {
     v1::OpenSession o;
     o.mutable_decoder()->set_grammar_name("klingon");
-    cases.push_back({"unknown grammar", o, absl::StatusCode::kNotFound, "klingon"});
+    cases.push_back(
+        {"unknown grammar", o, absl::StatusCode::kNotFound, "klingon"});
   }
   {
     v1::OpenSession o;
-    o.mutable_decoder()->set_grammar_text("name: \"x\"\nstart: \"S\"\ntoken { name: \"A\" left: OK right: NOPE }\n");
+    o.mutable_decoder()->set_grammar_text(
+        "name: \"x\"\nstart: \"S\"\ntoken { name: \"A\" left: OK right: NOPE "
+        "}\n");
     cases.push_back({"bad grammar text", o, absl::StatusCode::kInvalidArgument,
                      "decoder.grammar_text:3:"});
   }
   {
     v1::OpenSession o;
     o.mutable_pipelines()->set_diver_detector(v1::DIVER_DETECTOR_CNN);
-    cases.push_back({"unavailable pipeline", o, absl::StatusCode::kUnimplemented,
-                     "DIVER_DETECTOR_CNN"});
+    cases.push_back({"unavailable pipeline", o,
+                     absl::StatusCode::kUnimplemented, "DIVER_DETECTOR_CNN"});
   }
   {
     v1::OpenSession o;
     o.mutable_decoder()->set_hold_frames(5000);
-    cases.push_back({"hold too long", o, absl::StatusCode::kInvalidArgument, "hold_frames"});
+    cases.push_back({"hold too long", o, absl::StatusCode::kInvalidArgument,
+                     "hold_frames"});
   }
   for (const Case& c : cases) {
     auto s = SessionStream::Open(*stub_, c.open, absl::Seconds(10));
     EXPECT_EQ(s.status().code(), c.code) << c.what << ": " << s.status();
-    EXPECT_THAT(std::string(s.status().message()), HasSubstr(c.message)) << c.what;
+    EXPECT_THAT(std::string(s.status().message()), HasSubstr(c.message))
+        << c.what;
   }
 
   // A stream whose first message is a frame.
@@ -447,25 +471,37 @@ TEST_F(ServerTest, MenuGrammarAndCustomGrammarTextWork) {
   auto stream = SessionStream::Open(*stub_, open, absl::Seconds(30));
   ASSERT_TRUE(stream.ok()) << stream.status();
   FrameMaker maker;
-  EXPECT_THAT(SendAll(**stream, maker.Sign({kGo, Pair(v1::GESTURE_THREE, v1::GESTURE_THREE)}, 2)),
-              ElementsAre("MENU 3"));
+  EXPECT_THAT(
+      SendAll(**stream,
+              maker.Sign({kGo, Pair(v1::GESTURE_THREE, v1::GESTURE_THREE)}, 2)),
+      ElementsAre("MENU 3"));
 
   v1::OpenSession custom;
   custom.set_session_id("custom");
   custom.mutable_decoder()->set_hold_frames(2);
   custom.mutable_decoder()->set_grammar_text(R"pb(
-    name: "lights" start: "IDLE"
+    name: "lights"
+    start: "IDLE"
     token { name: "LIGHTS" left: FIVE right: FIVE }
     token { name: "ON" left: ONE right: ONE }
-    state { name: "IDLE" on { token: "LIGHTS" to: "WHICH" effects: BEGIN_INSTRUCTION } }
-    state { name: "WHICH" on { token: "ON" effects: BEGIN_CLAUSE effects: EMIT } }
+    state {
+      name: "IDLE"
+      on { token: "LIGHTS" to: "WHICH" effects: BEGIN_INSTRUCTION }
+    }
+    state {
+      name: "WHICH"
+      on { token: "ON" effects: BEGIN_CLAUSE effects: EMIT }
+    }
   )pb");
   auto lights = SessionStream::Open(*stub_, custom, absl::Seconds(30));
   ASSERT_TRUE(lights.ok()) << lights.status();
-  EXPECT_EQ((*lights)->opened().session().decoder_config().grammar_name(), "lights");
+  EXPECT_EQ((*lights)->opened().session().decoder_config().grammar_name(),
+            "lights");
   FrameMaker m2;
-  EXPECT_THAT(SendAll(**lights, m2.Sign({kHover, Pair(v1::GESTURE_ONE, v1::GESTURE_ONE)}, 2)),
-              ElementsAre("LIGHTS ON"));
+  EXPECT_THAT(
+      SendAll(**lights,
+              m2.Sign({kHover, Pair(v1::GESTURE_ONE, v1::GESTURE_ONE)}, 2)),
+      ElementsAre("LIGHTS ON"));
 }
 
 TEST_F(ServerTest, WatchMirrorsTheSessionsResults) {
@@ -507,7 +543,8 @@ TEST_F(ServerTest, WatchMirrorsTheSessionsResults) {
   }
   EXPECT_TRUE(watch->Finish().ok());
   v1::Session gone;
-  EXPECT_EQ(GetSession("watched", &gone).error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(GetSession("watched", &gone).error_code(),
+            grpc::StatusCode::NOT_FOUND);
 }
 
 TEST_F(ServerTest, SlowWatcherLosesResultsAndIsToldButNeverSlowsTheRobot) {
@@ -612,7 +649,8 @@ TEST_F(ServerTest, ConsoleRpcsListGetUpdateResetAndClose) {
   grpc::ClientContext ctx;
   v1::GetSessionRequest bad_name;
   bad_name.set_name("console");
-  EXPECT_EQ(stub_->GetSession(&ctx, bad_name, &s).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(stub_->GetSession(&ctx, bad_name, &s).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
 }
 
 TEST_F(ServerTest, AnalyzeImageDecodesOneImage) {
@@ -639,11 +677,13 @@ TEST_F(ServerTest, HealthAndReflectionAnswer) {
     req.set_service(service);
     grpc::health::v1::HealthCheckResponse resp;
     ASSERT_TRUE(health->Check(&ctx, req, &resp).ok()) << service;
-    EXPECT_EQ(resp.status(), grpc::health::v1::HealthCheckResponse::SERVING) << service;
+    EXPECT_EQ(resp.status(), grpc::health::v1::HealthCheckResponse::SERVING)
+        << service;
   }
 
   // What `grpcurl -plaintext HOST:PORT list` asks.
-  auto reflection = grpc::reflection::v1alpha::ServerReflection::NewStub(channel_);
+  auto reflection =
+      grpc::reflection::v1alpha::ServerReflection::NewStub(channel_);
   grpc::ClientContext ctx;
   auto call = reflection->ServerReflectionInfo(&ctx);
   grpc::reflection::v1alpha::ServerReflectionRequest req;
@@ -652,8 +692,10 @@ TEST_F(ServerTest, HealthAndReflectionAnswer) {
   grpc::reflection::v1alpha::ServerReflectionResponse resp;
   ASSERT_TRUE(call->Read(&resp));
   std::vector<std::string> services;
-  for (const auto& s : resp.list_services_response().service()) services.push_back(s.name());
-  EXPECT_THAT(services, ::testing::IsSupersetOf({"diverlink.v1.DiverLink", "grpc.health.v1.Health"}));
+  for (const auto& s : resp.list_services_response().service())
+    services.push_back(s.name());
+  EXPECT_THAT(services, ::testing::IsSupersetOf({"diverlink.v1.DiverLink",
+                                                 "grpc.health.v1.Health"}));
 
   // And what `grpcurl describe` needs: the API's file descriptor.
   req.set_file_containing_symbol("diverlink.v1.DiverLink");
@@ -668,9 +710,11 @@ TEST_F(ServerTest, HealthAndReflectionAnswer) {
 
 TEST(ServerLimitsTest, SessionCapGivesResourceExhaustedAtOpen) {
   // The two streams are still open at Stop: a short grace period ends them.
-  auto server = testing::ServerProcess::Start({"--max_sessions=2", "--shutdown_grace=300ms"});
+  auto server = testing::ServerProcess::Start(
+      {"--max_sessions=2", "--shutdown_grace=300ms"});
   ASSERT_TRUE(server.ok()) << server.status();
-  auto channel = grpc::CreateChannel((*server)->address(), grpc::InsecureChannelCredentials());
+  auto channel = grpc::CreateChannel((*server)->address(),
+                                     grpc::InsecureChannelCredentials());
   auto stub = v1::DiverLink::NewStub(channel);
   std::vector<std::unique_ptr<SessionStream>> open_streams;
   for (const char* id : {"a", "b"}) {
@@ -684,7 +728,8 @@ TEST(ServerLimitsTest, SessionCapGivesResourceExhaustedAtOpen) {
   third.set_session_id("c");
   auto refused = SessionStream::Open(*stub, third, absl::Seconds(10));
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kResourceExhausted);
-  EXPECT_THAT(std::string(refused.status().message()), HasSubstr("max_sessions 2"));
+  EXPECT_THAT(std::string(refused.status().message()),
+              HasSubstr("max_sessions 2"));
   // The sessions already open are unharmed.
   FrameMaker maker;
   auto r = open_streams[0]->Send(maker.Next(&kStop));
@@ -694,9 +739,11 @@ TEST(ServerLimitsTest, SessionCapGivesResourceExhaustedAtOpen) {
 }
 
 TEST(ServerLimitsTest, DetachedSessionExpiresAfterItsTtlAndIsFreed) {
-  auto server = testing::ServerProcess::Start({"--session_ttl=300ms", "--hold_frames=2"});
+  auto server =
+      testing::ServerProcess::Start({"--session_ttl=300ms", "--hold_frames=2"});
   ASSERT_TRUE(server.ok()) << server.status();
-  auto channel = grpc::CreateChannel((*server)->address(), grpc::InsecureChannelCredentials());
+  auto channel = grpc::CreateChannel((*server)->address(),
+                                     grpc::InsecureChannelCredentials());
   auto stub = v1::DiverLink::NewStub(channel);
   v1::OpenSession open;
   open.set_session_id("short-lived");
@@ -704,7 +751,8 @@ TEST(ServerLimitsTest, DetachedSessionExpiresAfterItsTtlAndIsFreed) {
     auto s = SessionStream::Open(*stub, open, absl::Seconds(30));
     ASSERT_TRUE(s.ok());
     FrameMaker maker;
-    for (const v1::Frame& f : maker.Sign({kStop}, 2)) ASSERT_TRUE((*s)->Send(f).ok());
+    for (const v1::Frame& f : maker.Sign({kStop}, 2))
+      ASSERT_TRUE((*s)->Send(f).ok());
     ASSERT_TRUE((*s)->Finish().ok());
   }
   absl::SleepFor(absl::Seconds(1.5));
@@ -712,7 +760,8 @@ TEST(ServerLimitsTest, DetachedSessionExpiresAfterItsTtlAndIsFreed) {
   v1::GetSessionRequest req;
   req.set_name("sessions/short-lived");
   v1::Session session;
-  EXPECT_EQ(stub->GetSession(&ctx, req, &session).error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(stub->GetSession(&ctx, req, &session).error_code(),
+            grpc::StatusCode::NOT_FOUND);
   auto again = SessionStream::Open(*stub, open, absl::Seconds(30));
   ASSERT_TRUE(again.ok());
   EXPECT_FALSE((*again)->opened().resumed());
@@ -727,7 +776,8 @@ TEST(ServerLimitsTest, UnixSocketServesLikeTcp) {
   auto server = testing::ServerProcess::Start(
       {"--listen=127.0.0.1:0,unix:" + socket, "--hold_frames=2"});
   ASSERT_TRUE(server.ok()) << server.status();
-  auto channel = grpc::CreateChannel("unix:" + socket, grpc::InsecureChannelCredentials());
+  auto channel =
+      grpc::CreateChannel("unix:" + socket, grpc::InsecureChannelCredentials());
   auto stub = v1::DiverLink::NewStub(channel);
   v1::OpenSession open;
   auto s = SessionStream::Open(*stub, open, absl::Seconds(30));
@@ -748,7 +798,8 @@ TEST(ServerLimitsTest, UnixSocketServesLikeTcp) {
 TEST(ServerLimitsTest, SigtermEndsStreamsWithUnavailableAndExitsCleanly) {
   auto server = testing::ServerProcess::Start({"--shutdown_grace=10s"});
   ASSERT_TRUE(server.ok()) << server.status();
-  auto channel = grpc::CreateChannel((*server)->address(), grpc::InsecureChannelCredentials());
+  auto channel = grpc::CreateChannel((*server)->address(),
+                                     grpc::InsecureChannelCredentials());
   auto stub = v1::DiverLink::NewStub(channel);
   v1::OpenSession open;
   open.set_session_id("draining");
@@ -780,10 +831,11 @@ TEST(ServerLimitsTest, SigtermEndsStreamsWithUnavailableAndExitsCleanly) {
 
 TEST(ServerStartupTest, MalformedGrammarFileStopsTheServerWithFileLineColumn) {
   const std::string path = testing::MakeTempDir() + "/broken.textproto";
-  WriteFile(path, "name: \"broken\"\nstart: \"IDLE\"\ntoken { name: \"GO\" left: OK rigth: OK }\n");
-  testing::ExitResult r =
-      testing::RunDiverlinkdToExit({"--listen=127.0.0.1:0", "--grammar=broken=" + path},
-                                   absl::Seconds(20));
+  WriteFile(path,
+            "name: \"broken\"\nstart: \"IDLE\"\ntoken { name: \"GO\" left: OK "
+            "rigth: OK }\n");
+  testing::ExitResult r = testing::RunDiverlinkdToExit(
+      {"--listen=127.0.0.1:0", "--grammar=broken=" + path}, absl::Seconds(20));
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_THAT(r.log, HasSubstr(path + ":3:"));
   EXPECT_THAT(r.log, HasSubstr("rigth"));
@@ -791,9 +843,11 @@ TEST(ServerStartupTest, MalformedGrammarFileStopsTheServerWithFileLineColumn) {
 
 TEST(ServerStartupTest, GrammarWithASemanticFaultNamesItsLine) {
   const std::string path = testing::MakeTempDir() + "/unknown.textproto";
-  WriteFile(path,
-            "name: \"u\"\nstart: \"IDLE\"\ntoken { name: \"GO\" left: OK right: OK }\n"
-            "state {\n  name: \"IDLE\"\n  on { token: \"STOP\" to: \"IDLE\" }\n}\n");
+  WriteFile(
+      path,
+      "name: \"u\"\nstart: \"IDLE\"\ntoken { name: \"GO\" left: OK right: OK "
+      "}\n"
+      "state {\n  name: \"IDLE\"\n  on { token: \"STOP\" to: \"IDLE\" }\n}\n");
   testing::ExitResult r = testing::RunDiverlinkdToExit(
       {"--listen=127.0.0.1:0", "--grammar=u=" + path}, absl::Seconds(20));
   EXPECT_EQ(r.exit_code, 1);
@@ -804,7 +858,8 @@ TEST(ServerStartupTest, GrammarWithASemanticFaultNamesItsLine) {
 TEST(ServerStartupTest, MalformedConfigFileStopsTheServerWithFileLineColumn) {
   const std::string path = testing::MakeTempDir() + "/diverlinkd.textproto";
   WriteFile(path, "hold_frames: 3\nmax_sesions: 4\n");
-  testing::ExitResult r = testing::RunDiverlinkdToExit({"--config=" + path}, absl::Seconds(20));
+  testing::ExitResult r =
+      testing::RunDiverlinkdToExit({"--config=" + path}, absl::Seconds(20));
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_THAT(r.log, HasSubstr(path + ":2:"));
   EXPECT_THAT(r.log, HasSubstr("max_sesions"));
@@ -820,8 +875,8 @@ TEST(ServerStartupTest, OutOfRangeSettingIsNamed) {
 TEST(ServerStartupTest, AddressInUseIsReported) {
   auto first = testing::ServerProcess::Start({});
   ASSERT_TRUE(first.ok());
-  testing::ExitResult r = testing::RunDiverlinkdToExit({"--listen=" + (*first)->address()},
-                                                      absl::Seconds(20));
+  testing::ExitResult r = testing::RunDiverlinkdToExit(
+      {"--listen=" + (*first)->address()}, absl::Seconds(20));
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_THAT(r.log, HasSubstr("cannot listen on " + (*first)->address()));
 }

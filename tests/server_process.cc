@@ -50,7 +50,8 @@ int WaitForExit(pid_t pid, absl::Duration timeout) {
   int status = 0;
   while (absl::Now() < deadline) {
     const pid_t r = waitpid(pid, &status, WNOHANG);
-    if (r == pid) return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    if (r == pid)
+      return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
     absl::SleepFor(absl::Milliseconds(10));
   }
   kill(pid, SIGKILL);
@@ -60,19 +61,24 @@ int WaitForExit(pid_t pid, absl::Duration timeout) {
 
 }  // namespace
 
-std::string DiverlinkdPath() { return std::string(DIVERLINK_BINARY_DIR) + "/server/diverlinkd"; }
+std::string DiverlinkdPath() {
+  return std::string(DIVERLINK_BINARY_DIR) + "/server/diverlinkd";
+}
 
 std::string MakeTempDir() {
   const char* base = std::getenv("TEST_TMPDIR");
-  std::string pattern = absl::StrCat(base ? base : "/tmp", "/diverlink-test-XXXXXX");
+  std::string pattern =
+      absl::StrCat(base ? base : "/tmp", "/diverlink-test-XXXXXX");
   return mkdtemp(pattern.data()) ? pattern : std::string();
 }
 
-absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Start(std::vector<std::string> args) {
+absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Start(
+    std::vector<std::string> args) {
   const std::string dir = MakeTempDir();
   const std::string port_file = dir + "/port";
   bool has_listen = false;
-  for (const std::string& a : args) has_listen |= absl::StartsWith(a, "--listen");
+  for (const std::string& a : args)
+    has_listen |= absl::StartsWith(a, "--listen");
   if (!has_listen) args.push_back("--listen=127.0.0.1:0");
   args.push_back("--port_file=" + port_file);
 
@@ -89,11 +95,13 @@ absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Start(std::vector<
     int status;
     if (waitpid(p->pid_, &status, WNOHANG) == p->pid_) {
       p->pid_ = -1;
-      return absl::InternalError(absl::StrCat("diverlinkd exited at start: ", p->Log()));
+      return absl::InternalError(
+          absl::StrCat("diverlinkd exited at start: ", p->Log()));
     }
     absl::SleepFor(absl::Milliseconds(10));
   }
-  return absl::DeadlineExceededError(absl::StrCat("diverlinkd did not start: ", p->Log()));
+  return absl::DeadlineExceededError(
+      absl::StrCat("diverlinkd did not start: ", p->Log()));
 }
 
 ServerProcess::~ServerProcess() {
@@ -118,7 +126,8 @@ int ServerProcess::Stop(absl::Duration timeout) {
 
 std::string ServerProcess::Log() const { return ReadFile(log_path_); }
 
-ExitResult RunDiverlinkdToExit(const std::vector<std::string>& args, absl::Duration timeout) {
+ExitResult RunDiverlinkdToExit(const std::vector<std::string>& args,
+                               absl::Duration timeout) {
   const std::string log_path = MakeTempDir() + "/diverlinkd.log";
   const pid_t pid = Spawn(args, log_path);
   const int code = WaitForExit(pid, timeout);

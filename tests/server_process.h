@@ -27,7 +27,8 @@ class ServerProcess {
  public:
   // Starts diverlinkd with `args` plus --listen=127.0.0.1:0 (unless args
   // give --listen) and waits until it serves. The error carries its log.
-  static absl::StatusOr<std::unique_ptr<ServerProcess>> Start(std::vector<std::string> args);
+  static absl::StatusOr<std::unique_ptr<ServerProcess>> Start(
+      std::vector<std::string> args);
 
   ServerProcess(const ServerProcess&) = delete;
   ServerProcess& operator=(const ServerProcess&) = delete;
@@ -61,7 +62,8 @@ struct ExitResult {
 };
 
 // Runs diverlinkd with `args` until it exits (for start-up failures).
-ExitResult RunDiverlinkdToExit(const std::vector<std::string>& args, absl::Duration timeout);
+ExitResult RunDiverlinkdToExit(const std::vector<std::string>& args,
+                               absl::Duration timeout);
 
 }  // namespace diverlink::testing
 
