@@ -18,6 +18,7 @@
 #include "absl/container/flat_hash_set.h"
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
+#include "absl/flags/reflection.h"
 #include "absl/flags/usage.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
@@ -71,7 +72,17 @@ void RecordGivenFlags(int argc, char** argv) {
   }
 }
 
-bool Specified(const char* name) { return GivenFlags().contains(name); }
+bool Specified(absl::string_view name) {
+  return GivenFlags().contains(std::string(name));
+}
+
+// Sets `field` from `flag` when the flag was given on the command line.
+template <typename T, typename Field>
+void OverrideIfGiven(const absl::Flag<T>& flag, Field& field) {
+  if (Specified(absl::GetFlagReflectionHandle(flag).Name())) {
+    field = absl::GetFlag(flag);
+  }
+}
 
 absl::StatusOr<ServerOptions> OptionsFromFlags() {
   ServerOptions options;
@@ -88,20 +99,13 @@ absl::StatusOr<ServerOptions> OptionsFromFlags() {
     }
     options.grammars.push_back({parts[0], parts[1]});
   }
-  if (Specified("default_grammar"))
-    options.default_grammar = absl::GetFlag(FLAGS_default_grammar);
-  if (Specified("hold_frames"))
-    options.hold_frames = absl::GetFlag(FLAGS_hold_frames);
-  if (Specified("abandon_timeout"))
-    options.abandon_timeout = absl::GetFlag(FLAGS_abandon_timeout);
-  if (Specified("max_sessions"))
-    options.max_sessions = absl::GetFlag(FLAGS_max_sessions);
-  if (Specified("session_ttl"))
-    options.session_ttl = absl::GetFlag(FLAGS_session_ttl);
-  if (Specified("max_frame_bytes"))
-    options.max_frame_bytes = absl::GetFlag(FLAGS_max_frame_bytes);
-  if (Specified("shutdown_grace"))
-    options.shutdown_grace = absl::GetFlag(FLAGS_shutdown_grace);
+  OverrideIfGiven(FLAGS_default_grammar, options.default_grammar);
+  OverrideIfGiven(FLAGS_hold_frames, options.hold_frames);
+  OverrideIfGiven(FLAGS_abandon_timeout, options.abandon_timeout);
+  OverrideIfGiven(FLAGS_max_sessions, options.max_sessions);
+  OverrideIfGiven(FLAGS_session_ttl, options.session_ttl);
+  OverrideIfGiven(FLAGS_max_frame_bytes, options.max_frame_bytes);
+  OverrideIfGiven(FLAGS_shutdown_grace, options.shutdown_grace);
   return options;
 }
 

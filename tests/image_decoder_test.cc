@@ -194,30 +194,26 @@ const ImageLimits kDefaultLimits;
 
 // --- JPEG / PNG decoding ---------------------------------------------------
 
-TEST(DecodeImageTest, ColourJpegDecodesToBgr8CloseToTheOriginal) {
-  const cv::Mat original = GradientBgr(64, 48);
+// Encodes `original` as a quality-95 JPEG and checks that it decodes back
+// close to it, with `type`.
+void ExpectJpegRoundTrip(const cv::Mat& original, int type) {
   const std::string jpeg =
       Encode(original, ".jpg", {cv::IMWRITE_JPEG_QUALITY, 95});
   absl::StatusOr<cv::Mat> decoded =
       DecodeImage({ImageEncoding::kJpeg, jpeg}, kDefaultLimits);
   ASSERT_TRUE(decoded.ok()) << decoded.status();
-  EXPECT_EQ(decoded->type(), CV_8UC3);
+  EXPECT_EQ(decoded->type(), type);
   EXPECT_EQ(decoded->size(), original.size());
   EXPECT_GT(cv::PSNR(*decoded, original), 35.0);
   EXPECT_LT(MeanAbsDiff(*decoded, original), 2.0);
 }
 
+TEST(DecodeImageTest, ColourJpegDecodesToBgr8CloseToTheOriginal) {
+  ExpectJpegRoundTrip(GradientBgr(64, 48), CV_8UC3);
+}
+
 TEST(DecodeImageTest, GreyscaleJpegStaysOneChannel) {
-  const cv::Mat original = GradientGray(40, 30);
-  const std::string jpeg =
-      Encode(original, ".jpg", {cv::IMWRITE_JPEG_QUALITY, 95});
-  absl::StatusOr<cv::Mat> decoded =
-      DecodeImage({ImageEncoding::kJpeg, jpeg}, kDefaultLimits);
-  ASSERT_TRUE(decoded.ok()) << decoded.status();
-  EXPECT_EQ(decoded->type(), CV_8UC1);
-  EXPECT_EQ(decoded->size(), original.size());
-  EXPECT_GT(cv::PSNR(*decoded, original), 35.0);
-  EXPECT_LT(MeanAbsDiff(*decoded, original), 2.0);
+  ExpectJpegRoundTrip(GradientGray(40, 30), CV_8UC1);
 }
 
 TEST(DecodeImageTest, ProgressiveJpegDecodes) {

@@ -829,30 +829,31 @@ TEST(ServerLimitsTest, SigtermEndsStreamsWithUnavailableAndExitsCleanly) {
 
 // Start-up errors stop the server with the place of the fault.
 
-TEST(ServerStartupTest, MalformedGrammarFileStopsTheServerWithFileLineColumn) {
-  const std::string path = testing::MakeTempDir() + "/broken.textproto";
-  WriteFile(path,
-            "name: \"broken\"\nstart: \"IDLE\"\ntoken { name: \"GO\" left: OK "
-            "rigth: OK }\n");
+// Starting with grammar file `text` exits 1 naming "path:line:" and `detail`.
+void ExpectGrammarStopsTheServer(const std::string& text, int line,
+                                 const std::string& detail) {
+  const std::string path = testing::MakeTempDir() + "/g.textproto";
+  WriteFile(path, text);
   testing::ExitResult r = testing::RunDiverlinkdToExit(
-      {"--listen=127.0.0.1:0", "--grammar=broken=" + path}, absl::Seconds(20));
+      {"--listen=127.0.0.1:0", "--grammar=g=" + path}, absl::Seconds(20));
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_THAT(r.log, HasSubstr(path + ":3:"));
-  EXPECT_THAT(r.log, HasSubstr("rigth"));
+  EXPECT_THAT(r.log, HasSubstr(absl::StrCat(path, ":", line, ":")));
+  EXPECT_THAT(r.log, HasSubstr(detail));
+}
+
+TEST(ServerStartupTest, MalformedGrammarFileStopsTheServerWithFileLineColumn) {
+  ExpectGrammarStopsTheServer(
+      "name: \"broken\"\nstart: \"IDLE\"\n"
+      "token { name: \"GO\" left: OK rigth: OK }\n",
+      3, "rigth");
 }
 
 TEST(ServerStartupTest, GrammarWithASemanticFaultNamesItsLine) {
-  const std::string path = testing::MakeTempDir() + "/unknown.textproto";
-  WriteFile(
-      path,
-      "name: \"u\"\nstart: \"IDLE\"\ntoken { name: \"GO\" left: OK right: OK "
-      "}\n"
-      "state {\n  name: \"IDLE\"\n  on { token: \"STOP\" to: \"IDLE\" }\n}\n");
-  testing::ExitResult r = testing::RunDiverlinkdToExit(
-      {"--listen=127.0.0.1:0", "--grammar=u=" + path}, absl::Seconds(20));
-  EXPECT_EQ(r.exit_code, 1);
-  EXPECT_THAT(r.log, HasSubstr(path + ":6:"));
-  EXPECT_THAT(r.log, HasSubstr("unknown token \"STOP\""));
+  ExpectGrammarStopsTheServer(
+      "name: \"u\"\nstart: \"IDLE\"\n"
+      "token { name: \"GO\" left: OK right: OK }\n"
+      "state {\n  name: \"IDLE\"\n  on { token: \"STOP\" to: \"IDLE\" }\n}\n",
+      6, "unknown token \"STOP\"");
 }
 
 TEST(ServerStartupTest, MalformedConfigFileStopsTheServerWithFileLineColumn) {
