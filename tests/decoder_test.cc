@@ -6,11 +6,15 @@
 
 #include "fsm/decoder.h"
 
+#include <cstdlib>
+#include <fstream>
+#include <map>
 #include <optional>
 #include <random>
 #include <string>
 #include <vector>
 
+#include "absl/strings/str_split.h"
 #include "fsm/builtin_grammars.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -308,6 +312,41 @@ TEST(DecoderTest, MenuGrammarSelectsAMenuWithoutEndToken) {
   // STOP's pair {0,0} is "ITEM 0" here and means nothing outside the menu.
   d.Sign({P(G::kZero, G::kZero)}, 10);
   EXPECT_EQ(d.instructions.size(), 1u);
+}
+
+// ../shared/data/real/hover: a person signing STOP HOVER GO, labelled per
+// frame. The labels (not the images: gestures come in a later issue) must
+// decode to the labelled instruction at the labelled hold threshold.
+TEST(DecoderTest, RealHoverLabelsDecodeToTheirInstruction) {
+  const char* shared = std::getenv("DIVERLINK_SHARED");
+  const std::string path =
+      (shared ? std::string(shared)
+              : std::string(DIVERLINK_SOURCE_DIR) + "/../shared") +
+      "/data/real/hover/labels.csv";
+  std::ifstream in(path);
+  if (!in) GTEST_SKIP() << "no real data at " << path;
+  const std::map<std::string, Gesture> names = {
+      {"0", G::kZero},    {"1", G::kOne},       {"2", G::kTwo},
+      {"3", G::kThree},   {"4", G::kFour},      {"5", G::kFive},
+      {"left", G::kLeft}, {"right", G::kRight}, {"pic", G::kPic},
+      {"ok", G::kOk}};
+  std::vector<GesturePair> frames;
+  std::string expected, line;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#' || line.rfind("frame,", 0) == 0)
+      continue;
+    const std::vector<std::string> cells = absl::StrSplit(line, ',');
+    if (cells[0] == "expected_instruction") {
+      expected = cells[1];
+      continue;
+    }
+    ASSERT_EQ(cells.size(), 3u) << line;
+    frames.push_back(P(names.at(cells[1]), names.at(cells[2])));
+  }
+  ASSERT_FALSE(expected.empty());
+  Driver d(DefaultGrammar(), 2);  // The file's stated hold threshold.
+  for (const GesturePair& p : frames) d.Frame(p);
+  EXPECT_THAT(d.instructions, ElementsAre(expected));
 }
 
 }  // namespace
