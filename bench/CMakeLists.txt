@@ -1,1 +1,16 @@
 # SPDX-License-Identifier: Apache-2.0
+# Google Benchmark measurements (no pass/fail thresholds): see README.md and
+# ../docs/benchmarks.md.
+
+# The instruction decoder alone. The observation stream comes from the
+# client's scripted session so that it matches what the server benchmarks
+# and the demo stream.
+add_executable(decoder_bench decoder_bench.cc)
+target_link_libraries(decoder_bench PRIVATE diverlink_fsm diverlink_client benchmark::benchmark
+                      diverlink_warnings)
+
+# The gRPC server in process, on loopback; its own main() starts the server.
+add_executable(stream_bench stream_bench.cc)
+target_link_libraries(stream_bench PRIVATE diverlink_server diverlink_client diverlink_api_proto
+                      benchmark::benchmark absl::strings absl::time Threads::Threads
+                      diverlink_warnings)

@@ -45,9 +45,14 @@ bool SessionStream::Write(const v1::Frame& frame) {
 }
 
 bool SessionStream::Read(v1::FrameResult& result) {
-  v1::StreamSessionResponse response;
-  if (!stream_->Read(&response)) return false;
-  result = std::move(*response.mutable_result());
+  if (!stream_->Read(&response_)) return false;
+  if (!response_.has_result()) {
+    protocol_error_ = absl::InternalError(
+        "the server sent a message other than a frame result");
+    context_.TryCancel();
+    return false;
+  }
+  result.Swap(response_.mutable_result());
   return true;
 }
 
@@ -68,6 +73,7 @@ absl::Status SessionStream::Finish() {
   while (stream_->Read(&response_)) {
   }
   final_status_ = FromGrpc(stream_->Finish());
+  if (!protocol_error_.ok()) final_status_ = protocol_error_;
   return final_status_;
 }
 

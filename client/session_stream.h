@@ -37,7 +37,8 @@ class SessionStream {
   absl::StatusOr<v1::FrameResult> Send(const v1::Frame& frame);
 
   // Pipelined use: Write frames and Read results separately. Both return
-  // false once the stream is broken; Finish() then says why.
+  // false once the stream is broken (Read also when the server sends
+  // anything but a result); Finish() then says why.
   bool Write(const v1::Frame& frame);
   bool Read(v1::FrameResult& result);
 
@@ -60,6 +61,7 @@ class SessionStream {
   v1::StreamSessionResponse response_;
   bool finished_ = false;
   absl::Status final_status_;
+  absl::Status protocol_error_;  // Set when Read got a non-result message.
 };
 
 // The Status of a gRPC call, as an absl::Status.
