@@ -18,7 +18,8 @@ find_package(Threads REQUIRED)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 find_package(absl CONFIG REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 
 # Warnings for the project's own code (generated code and system headers are
 # exempt: they are compiled as SYSTEM includes).
@@ -36,6 +37,7 @@ add_subdirectory(fsm)
 add_subdirectory(perception)
 add_subdirectory(server)
 add_subdirectory(client)
+add_subdirectory(sim)
 
 if(DIVERLINK_BUILD_TESTS)
   enable_testing()

@@ -14,3 +14,7 @@ add_executable(stream_bench stream_bench.cc)
 target_link_libraries(stream_bench PRIVATE diverlink_server diverlink_client diverlink_api_proto
                       benchmark::benchmark absl::strings absl::time Threads::Threads
                       diverlink_warnings)
+
+# The sim renderer (single thread, like one worker of a data set run).
+add_executable(sim_bench sim_bench.cc)
+target_link_libraries(sim_bench PRIVATE diverlink_sim benchmark::benchmark diverlink_warnings)

@@ -40,3 +40,9 @@ set_tests_properties(e2e_test PROPERTIES TIMEOUT 180)
 
 # The shipped example config parses and holds exactly the built-in defaults.
 diverlink_test(options_test options_test.cc diverlink_server diverlink_test_support)
+
+# The synthetic world.
+diverlink_test(sim_renderer_test sim_renderer_test.cc diverlink_sim absl::strings)
+add_dependencies(sim_renderer_test diverlink-synth)
+diverlink_test(sim_hand_test sim_hand_test.cc diverlink_sim)
+diverlink_test(sim_texture_test sim_texture_test.cc diverlink_sim)

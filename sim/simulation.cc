@@ -1,0 +1,332 @@
+// SPDX-License-Identifier: Apache-2.0
+
+#include "sim/simulation.h"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "fsm/builtin_grammars.h"
+#include "google/protobuf/io/tokenizer.h"
+#include "google/protobuf/text_format.h"
+
+namespace diverlink::sim {
+namespace {
+
+constexpr float kDeg = static_cast<float>(M_PI) / 180.0f;
+
+Eigen::Vector3f ToEigen(const Vec3& v) { return {v.x(), v.y(), v.z()}; }
+
+class FirstErrorCollector : public google::protobuf::io::ErrorCollector {
+ public:
+  void AddError(int line, google::protobuf::io::ColumnNumber column,
+                const std::string& message) override {
+    if (error_.empty())
+      error_ = absl::StrCat(line + 1, ":", column + 1, ": ", message);
+  }
+  const std::string& error() const { return error_; }
+
+ private:
+  std::string error_;
+};
+
+std::optional<cv::Vec3f> GearColour(const std::string& name) {
+  if (name == "black") return cv::Vec3f(0.04f, 0.04f, 0.04f);
+  if (name == "blue") return cv::Vec3f(0.55f, 0.25f, 0.08f);
+  if (name == "yellow") return cv::Vec3f(0.05f, 0.75f, 0.85f);
+  if (name == "white") return cv::Vec3f(0.85f, 0.85f, 0.85f);
+  return std::nullopt;
+}
+
+}  // namespace
+
+absl::StatusOr<std::vector<std::pair<std::string, fsm::GesturePair>>>
+InstructionTokens(const std::string& instruction) {
+  auto grammar = fsm::LoadBuiltinGrammar("default");
+  if (!grammar.ok()) return grammar.status();
+  const fsm::Grammar& g = **grammar;
+  auto find = [&g](const std::string& name, int value) -> std::optional<int> {
+    for (int t = 0; t < g.token_count(); ++t) {
+      if (g.token(t).name == name && g.token(t).value == value) return t;
+    }
+    return std::nullopt;
+  };
+  std::vector<std::pair<std::string, fsm::GesturePair>> out;
+  std::vector<std::string> words =
+      absl::StrSplit(instruction, ' ', absl::SkipEmpty());
+  for (size_t i = 0; i < words.size(); ++i) {
+    std::string name = words[i];
+    int value = fsm::Grammar::kNone;
+    int number;
+    if (absl::SimpleAtoi(name, &number)) {
+      name = "NUM";
+      value = number;
+    } else if (!find(name, fsm::Grammar::kNone) && i + 1 < words.size() &&
+               absl::SimpleAtoi(words[i + 1], &number)) {
+      value = number;  // A valued token followed by its value: "PARAM 3".
+      ++i;
+    }
+    const std::optional<int> token = find(name, value);
+    if (!token) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "instruction \"", instruction, "\": no token ", name,
+          value == fsm::Grammar::kNone ? "" : absl::StrCat(" ", value),
+          " in the default grammar"));
+    }
+    out.emplace_back(
+        value == fsm::Grammar::kNone ? name : absl::StrCat(name, " ", value),
+        g.token(*token).pair);
+  }
+  return out;
+}
+
+absl::StatusOr<Scenario> Simulation::LoadScenario(const std::string& path) {
+  std::ifstream in(path);
+  if (!in)
+    return absl::NotFoundError(absl::StrCat("cannot read scenario ", path));
+  std::ostringstream text;
+  text << in.rdbuf();
+  Scenario scenario;
+  FirstErrorCollector errors;
+  google::protobuf::TextFormat::Parser parser;
+  parser.RecordErrorsTo(&errors);
+  if (!parser.ParseFromString(text.str(), &scenario)) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ":", errors.error()));
+  }
+  return scenario;
+}
+
+absl::StatusOr<Simulation> Simulation::Create(const Scenario& in) {
+  Simulation s;
+  s.scenario_ = in;
+  Scenario& sc = s.scenario_;
+  if (sc.frames() == 0) sc.set_frames(100);
+  if (sc.fps() == 0) sc.set_fps(10);
+  if (sc.width() == 0) sc.set_width(640);
+  if (sc.height() == 0) sc.set_height(480);
+  if (sc.frames() < 0 || sc.fps() < 0 || sc.width() < 16 || sc.height() < 16 ||
+      sc.width() > 4096 || sc.height() > 4096) {
+    return absl::InvalidArgumentError(
+        "scenario: frames and fps must be positive and the size 16-4096 "
+        "pixels");
+  }
+  auto preset = PresetFromName(sc.preset().empty() ? "pool" : sc.preset());
+  if (!preset.ok()) return preset.status();
+  s.env_ = MakeEnvironment(*preset, sc.seed());
+  const float fov = sc.camera().horizontal_fov_deg() > 0
+                        ? sc.camera().horizontal_fov_deg()
+                        : 70;
+  s.k_ = Intrinsics::FromFov(sc.width(), sc.height(), fov);
+  if (sc.camera().has_position()) {
+    s.camera_.position = ToEigen(sc.camera().position());
+  } else {
+    s.camera_.position =
+        Eigen::Vector3f(0, 0, -std::min(1.5f, 0.6f * s.env_.floor_depth_m));
+  }
+  // Keep the camera in the water: between the floor and the surface.
+  s.camera_.position.z() =
+      std::clamp(s.camera_.position.z(), -s.env_.floor_depth_m + 0.2f, -0.2f);
+  s.camera_.rotation = CameraPose::LookRotation(sc.camera().yaw_deg() * kDeg,
+                                                sc.camera().pitch_deg() * kDeg,
+                                                sc.camera().roll_deg() * kDeg);
+
+  std::mt19937_64 rng(sc.seed() * 0x9e3779b97f4a7c15ull + 101);
+  auto uniform = [&rng](float lo, float hi) {
+    return std::uniform_real_distribution<float>(lo, hi)(rng);
+  };
+  int next_id = 0;
+  for (const Swimmer& sw : sc.swimmer()) {
+    SwimmerPlan p;
+    p.diver.id = next_id++;
+    p.diver.look = RandomDiverLook(rng());
+    if (auto c = GearColour(sw.fins())) p.diver.look.fins = *c;
+    if (auto c = GearColour(sw.suit())) p.diver.look.suit = *c;
+    if (!sw.fins().empty() && !GearColour(sw.fins())) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("swimmer.fins: unknown colour \"", sw.fins(), "\""));
+    }
+    p.diver.kick_hz = sw.kick_hz() > 0 ? sw.kick_hz() : uniform(1.0f, 2.0f);
+    p.diver.kick_amplitude = uniform(0.28f, 0.42f);
+    p.diver.kick_phase = uniform(0, 2 * static_cast<float>(M_PI));
+    p.start = ToEigen(sw.start());
+    p.start.z() = std::clamp(p.start.z(), -s.env_.floor_depth_m + 0.4f, -0.3f);
+    p.heading = sw.heading_deg() * kDeg;
+    p.speed = sw.speed_mps() > 0 ? sw.speed_mps() : 0.4f;
+    p.path = sw.path();
+    p.curve_rate = uniform(0.15f, 0.4f) * (uniform(0, 1) < 0.5f ? -1.0f : 1.0f);
+    const int seconds = static_cast<int>(std::ceil(sc.frames() / sc.fps())) + 1;
+    for (int i = 0; i < seconds; ++i) p.walk.push_back(uniform(-0.5f, 0.5f));
+    s.swimmers_.push_back(std::move(p));
+  }
+  for (const Signer& si : sc.signer()) {
+    auto tokens = InstructionTokens(si.instruction());
+    if (!tokens.ok()) return tokens.status();
+    SignerPlan p;
+    p.diver.id = next_id++;
+    p.diver.look = RandomDiverLook(rng());
+    p.diver.look.gloves = si.gloves();
+    p.diver.pitch = static_cast<float>(M_PI) / 2;
+    const float distance = si.distance_m() > 0 ? si.distance_m() : 2.0f;
+    // Upright in front of the camera, facing it; the hands at camera height.
+    const Eigen::Vector3f forward = s.camera_.rotation.col(2);
+    const Eigen::Vector3f right = s.camera_.rotation.col(0);
+    Eigen::Vector3f hip =
+        s.camera_.position + distance * forward + si.lateral_m() * right;
+    hip.z() += si.height_m() - 0.5f;
+    p.diver.hip = hip;
+    // Facing the camera: the body's forward (heading) is the camera's backward.
+    p.diver.heading = std::atan2(forward.x(), -forward.y());
+    p.diver.kick_hz = uniform(0.3f, 0.8f);
+    p.diver.kick_amplitude = 0.08f;
+    p.jitter = si.jitter() > 0 ? si.jitter() : 0.3f;
+    std::vector<ScriptedToken> script;
+    const int hold = si.hold_frames() > 0 ? si.hold_frames() : 12;
+    const int gap = si.transition_frames() > 0 ? si.transition_frames() : 4;
+    int frame = si.lead_in_frames();
+    for (const auto& [name, pair] : *tokens) {
+      script.push_back({name, pair, frame, frame + hold - 1});
+      frame += hold + gap;
+    }
+    s.scripts_.push_back(std::move(script));
+    s.signers_.push_back(std::move(p));
+  }
+  for (const RobotSpec& r : sc.robot()) {
+    Robot robot;
+    robot.id = next_id++;
+    robot.centre = ToEigen(r.start());
+    robot.heading = r.heading_deg() * kDeg;
+    s.robots_.push_back(robot);
+    s.robot_speeds_.push_back(r.speed_mps() > 0 ? r.speed_mps() : 0.3f);
+  }
+  const Eigen::Vector3f school =
+      s.camera_.position + uniform(3, 7) * s.camera_.rotation.col(2) +
+      Eigen::Vector3f(uniform(-2, 2), 0, uniform(-0.5f, 0.5f));
+  const float school_heading = uniform(0, 2 * static_cast<float>(M_PI));
+  for (int i = 0; i < sc.fish(); ++i) {
+    Fish f;
+    f.centre =
+        school + Eigen::Vector3f(uniform(-0.8f, 0.8f), uniform(-0.8f, 0.8f),
+                                 uniform(-0.4f, 0.4f));
+    f.heading = school_heading + uniform(-0.2f, 0.2f);
+    f.length_m = uniform(0.12f, 0.3f);
+    f.tail_phase = uniform(0, 6.28f);
+    const float grey = uniform(0.4f, 0.8f);
+    f.colour = uniform(0, 1) < 0.3f ? cv::Vec3f(0.1f, 0.4f, 0.8f)
+                                    : cv::Vec3f::all(grey);
+    s.fish_.push_back(f);
+  }
+  for (const FlickerSpec& f : sc.flicker()) {
+    Flicker fl;
+    fl.centre = ToEigen(f.position());
+    fl.frequency_hz = f.frequency_hz();
+    fl.size_m = f.size_m() > 0 ? f.size_m() : 0.3f;
+    fl.phase = uniform(0, 6.28f);
+    s.flickers_.push_back(fl);
+  }
+  return s;
+}
+
+WorldState Simulation::At(int frame) const {
+  WorldState w;
+  const double t = frame / scenario_.fps();
+  const float tf = static_cast<float>(t);
+  w.time_s = t;
+  w.camera = camera_;
+  for (const SwimmerPlan& p : swimmers_) {
+    Diver d = p.diver;
+    // Integrate the heading over time in closed form per path kind.
+    float heading = p.heading;
+    Eigen::Vector3f pos = p.start;
+    const int steps = std::max(1, static_cast<int>(tf * 10));
+    const float dt = tf / static_cast<float>(steps);
+    for (int i = 0; i < steps; ++i) {
+      const float ti = (static_cast<float>(i) + 0.5f) * dt;
+      float rate = 0;
+      switch (p.path) {
+        case PATH_S_CURVE:
+          rate = p.curve_rate * 2.0f * std::cos(0.5f * ti);
+          break;
+        case PATH_TURNING:
+          rate = p.curve_rate;
+          break;
+        case PATH_RANDOM_WALK:
+          rate = p.walk[std::min(p.walk.size() - 1, static_cast<size_t>(ti))];
+          break;
+        default:
+          break;
+      }
+      heading += rate * dt;
+      pos += p.speed * dt *
+             Eigen::Vector3f(-std::sin(heading), std::cos(heading), 0);
+    }
+    d.hip = pos;
+    d.heading = heading;
+    d.kick_phase =
+        p.diver.kick_phase + 2.0f * static_cast<float>(M_PI) * d.kick_hz * tf;
+    w.divers.push_back(d);
+  }
+  for (size_t i = 0; i < signers_.size(); ++i) {
+    const SignerPlan& p = signers_[i];
+    Diver d = p.diver;
+    d.kick_phase = 2.0f * static_cast<float>(M_PI) * d.kick_hz * tf;
+    // Slow sway and hand jitter, deterministic in the frame.
+    d.hip += Eigen::Vector3f(0.05f * std::sin(0.7f * tf), 0,
+                             0.04f * std::sin(0.5f * tf + 1));
+    std::mt19937_64 rng(scenario_.seed() * 31 +
+                        static_cast<uint64_t>(frame) * 7 + i);
+    std::uniform_real_distribution<float> u(-1, 1);
+    d.hand_roll = p.jitter * 0.35f * u(rng);
+    d.hand_yaw = p.jitter * 0.5f * u(rng);
+    d.transition = true;
+    for (const ScriptedToken& tok : scripts_[i]) {
+      if (frame >= tok.first_frame && frame <= tok.last_frame) {
+        d.left_gesture = tok.pair.left;
+        d.right_gesture = tok.pair.right;
+        d.transition = false;
+        break;
+      }
+    }
+    if (d.transition) {
+      // Between tokens the hands move through random shapes or drop.
+      if (u(rng) > 0.0f) {
+        d.left_gesture = static_cast<fsm::Gesture>(
+            std::uniform_int_distribution<int>(0, 9)(rng));
+        d.right_gesture = static_cast<fsm::Gesture>(
+            std::uniform_int_distribution<int>(0, 9)(rng));
+        d.hand_roll *= 3.0f;
+      }
+    }
+    w.divers.push_back(d);
+  }
+  for (size_t i = 0; i < robots_.size(); ++i) {
+    Robot r = robots_[i];
+    r.centre += robot_speeds_[i] * tf *
+                Eigen::Vector3f(-std::sin(r.heading), std::cos(r.heading), 0);
+    r.fin_phase = 2.0f * static_cast<float>(M_PI) * 2.5f * tf;
+    w.robots.push_back(r);
+  }
+  for (const Fish& f0 : fish_) {
+    Fish f = f0;
+    f.centre += 0.3f * tf *
+                Eigen::Vector3f(-std::sin(f.heading), std::cos(f.heading), 0);
+    f.tail_phase += 2.0f * static_cast<float>(M_PI) * 3.0f * tf;
+    w.fish.push_back(f);
+  }
+  for (const Flicker& f0 : flickers_) {
+    Flicker f = f0;
+    if (f.frequency_hz == 0) {
+      // A non-periodic drifting blob.
+      f.centre += Eigen::Vector3f(0.2f * std::sin(0.31f * tf + f.phase), 0,
+                                  0.15f * std::sin(0.17f * tf));
+    }
+    w.flickers.push_back(f);
+  }
+  return w;
+}
+
+}  // namespace diverlink::sim

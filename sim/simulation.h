@@ -1,0 +1,91 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// Plays a scenario (schema sim/scenario.proto): the world state of each
+// frame, deterministic in the scenario and its seed. Swimmers follow their
+// paths with a flutter kick, signers show an instruction's gesture tokens
+// with holds and transition frames, robots cruise, fish school, flickers
+// blink.
+//
+// Not thread-safe; At() may be called for any frame in any order.
+
+#ifndef DIVERLINK_SIM_SIMULATION_H_
+#define DIVERLINK_SIM_SIMULATION_H_
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "fsm/grammar.h"
+#include "sim/camera.h"
+#include "sim/scenario.pb.h"
+#include "sim/world.h"
+
+namespace diverlink::sim {
+
+// One token of a signer's script, with the frames it covers.
+struct ScriptedToken {
+  std::string name;  // e.g. "NUM 5".
+  fsm::GesturePair pair;
+  int first_frame;
+  int last_frame;  // Inclusive.
+};
+
+// The gesture pairs of an instruction in the default grammar's tokens, e.g.
+// "STOP HOVER 5 GO". INVALID_ARGUMENT naming an unknown word.
+absl::StatusOr<std::vector<std::pair<std::string, fsm::GesturePair>>>
+InstructionTokens(const std::string& instruction);
+
+class Simulation {
+ public:
+  // INVALID_ARGUMENT for an unknown preset, bad sizes or an instruction that
+  // does not parse.
+  static absl::StatusOr<Simulation> Create(const Scenario& scenario);
+
+  // Reads a scenario file; errors carry path:line:column.
+  static absl::StatusOr<Scenario> LoadScenario(const std::string& path);
+
+  const Scenario& scenario() const { return scenario_; }
+  const Environment& environment() const { return env_; }
+  const Intrinsics& intrinsics() const { return k_; }
+  int frames() const { return scenario_.frames(); }
+  double fps() const { return scenario_.fps(); }
+  // Each signer's script (one vector per signer).
+  const std::vector<std::vector<ScriptedToken>>& scripts() const {
+    return scripts_;
+  }
+
+  WorldState At(int frame) const;
+
+ private:
+  struct SwimmerPlan {
+    Diver diver;
+    Eigen::Vector3f start;
+    float heading, speed;
+    Path path;
+    float curve_rate;         // S-curve and turning.
+    std::vector<float> walk;  // Random-walk heading changes per second.
+  };
+  struct SignerPlan {
+    Diver diver;
+    float jitter;
+  };
+
+  Simulation() = default;
+
+  Scenario scenario_;
+  Environment env_;
+  Intrinsics k_;
+  CameraPose camera_;
+  std::vector<SwimmerPlan> swimmers_;
+  std::vector<SignerPlan> signers_;
+  std::vector<std::vector<ScriptedToken>> scripts_;
+  std::vector<Robot> robots_;
+  std::vector<float> robot_speeds_;
+  std::vector<Fish> fish_;
+  std::vector<Flicker> flickers_;
+};
+
+}  // namespace diverlink::sim
+
+#endif  // DIVERLINK_SIM_SIMULATION_H_
