@@ -18,3 +18,8 @@ target_link_libraries(stream_bench PRIVATE diverlink_server diverlink_client div
 # The sim renderer (single thread, like one worker of a data set run).
 add_executable(sim_bench sim_bench.cc)
 target_link_libraries(sim_bench PRIVATE diverlink_sim benchmark::benchmark diverlink_warnings)
+
+# The MDPM diver tracker on rendered frames.
+add_executable(mdpm_bench mdpm_bench.cc)
+target_link_libraries(mdpm_bench PRIVATE diverlink_perception diverlink_sim benchmark::benchmark
+                      diverlink_warnings)

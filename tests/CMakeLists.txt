@@ -46,3 +46,6 @@ diverlink_test(sim_renderer_test sim_renderer_test.cc diverlink_sim absl::string
 add_dependencies(sim_renderer_test diverlink-synth)
 diverlink_test(sim_hand_test sim_hand_test.cc diverlink_sim)
 diverlink_test(sim_texture_test sim_texture_test.cc diverlink_sim)
+
+# The MDPM diver tracker.
+diverlink_test(mdpm_test mdpm_test.cc diverlink_perception)

@@ -1,0 +1,56 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// MDPM tracker speed on one core at 640x480 with p = 10 (the issue's
+// target: >= 1000 frames/s), on rendered frames of a swimming diver, for
+// the intensity feature and for a flipper colour range.
+
+#include <vector>
+
+#include "benchmark/benchmark.h"
+#include "perception/mdpm.h"
+#include "sim/renderer.h"
+#include "sim/simulation.h"
+
+namespace diverlink {
+namespace {
+
+std::vector<cv::Mat> SwimmerFrames(int count) {
+  sim::Scenario s;
+  s.set_preset("pool");
+  s.set_seed(17);
+  s.set_frames(count);
+  s.set_fps(10);
+  s.mutable_camera()->mutable_position()->set_z(-1.8f);
+  sim::Swimmer* sw = s.add_swimmer();
+  sw->mutable_start()->set_y(3.0f);
+  sw->mutable_start()->set_z(-1.5f);
+  sw->set_kick_hz(1.5f);
+  auto simulation = sim::Simulation::Create(s);
+  sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
+  std::vector<cv::Mat> frames;
+  for (int f = 0; f < count; ++f) frames.push_back(renderer.Render(simulation->At(f), f, nullptr));
+  return frames;
+}
+
+void BM_MdpmProcess(benchmark::State& state) {
+  static const std::vector<cv::Mat> frames = SwimmerFrames(60);
+  perception::MdpmParams params;
+  params.pool_size = 10;
+  if (state.range(0) == 1) params.colour = *perception::FlipperColourPreset("black");
+  perception::MdpmTracker tracker(params);
+  int64_t frame = 0, detections = 0;
+  for (auto _ : state) {
+    auto d = tracker.Process(frames[frame % frames.size()], absl::FromUnixMillis(frame * 100));
+    detections += d.has_value();
+    ++frame;
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.counters["detections"] = static_cast<double>(detections);
+  state.SetLabel(state.range(0) == 1 ? "640x480, p=10, colour range" : "640x480, p=10, intensity");
+}
+BENCHMARK(BM_MdpmProcess)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
+
+}  // namespace
+}  // namespace diverlink
+
+BENCHMARK_MAIN();

@@ -1,0 +1,420 @@
+// SPDX-License-Identifier: Apache-2.0
+
+#include "perception/mdpm.h"
+
+#include <algorithm>
+#include <cmath>
+#include <complex>
+#include <limits>
+#include <numeric>
+
+#include "absl/strings/str_cat.h"
+#include "opencv2/imgproc.hpp"
+
+namespace diverlink::perception {
+namespace {
+
+// Removes the least-squares line from `x`, so that slow drifts (a diver
+// coming closer, the light changing) do not leak into the band.
+void Detrend(std::vector<float>& x) {
+  const int n = static_cast<int>(x.size());
+  const double mean_t = (n - 1) / 2.0;
+  double mean_x = 0;
+  for (float v : x) mean_x += v / n;
+  double num = 0, den = 0;
+  for (int t = 0; t < n; ++t) {
+    num += (t - mean_t) * (x[t] - mean_x);
+    den += (t - mean_t) * (t - mean_t);
+  }
+  const double slope = den > 0 ? num / den : 0;
+  for (int t = 0; t < n; ++t)
+    x[t] = static_cast<float>(x[t] - mean_x - slope * (t - mean_t));
+}
+
+// |X[k]| of the unnormalised DFT.
+float Amplitude(const std::vector<float>& x, int k) {
+  const int n = static_cast<int>(x.size());
+  std::complex<double> sum = 0;
+  for (int t = 0; t < n; ++t)
+    sum += static_cast<double>(x[t]) * std::polar(1.0, -2.0 * M_PI * t * k / n);
+  return static_cast<float>(std::abs(sum));
+}
+
+constexpr float kNoPath = -std::numeric_limits<float>::infinity();
+
+}  // namespace
+
+absl::StatusOr<HsvRange> FlipperColourPreset(absl::string_view name) {
+  // OpenCV 8-bit HSV: hue 0-180, saturation and value 0-255. Under water
+  // colours shift towards blue-green, so the ranges are wide in value.
+  if (name == "black")
+    return HsvRange{cv::Scalar(0, 0, 0), cv::Scalar(180, 255, 70)};
+  if (name == "blue")
+    return HsvRange{cv::Scalar(95, 80, 30), cv::Scalar(130, 255, 255)};
+  if (name == "yellow")
+    return HsvRange{cv::Scalar(15, 70, 60), cv::Scalar(45, 255, 255)};
+  if (name == "white")
+    return HsvRange{cv::Scalar(0, 0, 170), cv::Scalar(180, 60, 255)};
+  return absl::InvalidArgumentError(
+      absl::StrCat("unknown flipper colour \"", name,
+                   "\" (known: black, blue, yellow, white)"));
+}
+
+absl::Status ValidateMdpmParams(const MdpmParams& p) {
+  auto bad = [](absl::string_view what) {
+    return absl::InvalidArgumentError(absl::StrCat("mdpm: ", what));
+  };
+  if (p.window_px < 4 || p.window_px > 256)
+    return bad("window_px must be 4-256");
+  if (p.slide_frames < 4 || p.slide_frames > 256)
+    return bad("slide_frames must be 4-256");
+  if (p.pool_size < 1 || p.pool_size > 100)
+    return bad("pool_size must be 1-100");
+  if (!(p.epsilon > 0 && p.epsilon < 0.5f))
+    return bad("epsilon must be in (0, 0.5)");
+  if (p.neighbourhood < 0)
+    return bad("neighbourhood must be >= 0 (0: all windows)");
+  if (!(p.range_low <= p.range_high))
+    return bad("range_low must not exceed range_high");
+  if (!(p.band_low_hz > 0 && p.band_low_hz <= p.band_high_hz)) {
+    return bad("the band must be 0 < band_low_hz <= band_high_hz");
+  }
+  if (!(p.threshold > 0)) return bad("threshold must be positive");
+  return absl::OkStatus();
+}
+
+PathSearch::PathSearch(const std::vector<cv::Point2f>& centres, int pool_size,
+                       float neighbourhood_px)
+    : m_(static_cast<int>(centres.size())), pool_(std::max(1, pool_size)) {
+  // Distances of 0 (a window to itself) count as half the smallest spacing
+  // between distinct centres.
+  float spacing = std::numeric_limits<float>::max();
+  for (int a = 0; a < std::min(m_, 64); ++a) {
+    for (int b = 0; b < m_; ++b) {
+      const float d = static_cast<float>(cv::norm(centres[a] - centres[b]));
+      if (d > 0) spacing = std::min(spacing, d);
+    }
+  }
+  const float d0 =
+      spacing == std::numeric_limits<float>::max() ? 1.0f : 0.5f * spacing;
+  // Incoming transitions per window: (source, log P(target | source)),
+  // normalised over each source's kept targets.
+  incoming_.assign(m_, {});
+  for (int a = 0; a < m_; ++a) {
+    std::vector<std::pair<int, float>> out;
+    float z = 0;
+    for (int b = 0; b < m_; ++b) {
+      const float d = static_cast<float>(cv::norm(centres[a] - centres[b]));
+      if (neighbourhood_px > 0 && d > neighbourhood_px + 1e-3f) continue;
+      const float w = 1.0f / std::max(d, d0);
+      out.emplace_back(b, w);
+      z += w;
+    }
+    for (const auto& [b, w] : out) {
+      incoming_[b].push_back({a, std::log(w / z)});
+      max_log_transition_ = std::max(max_log_transition_, std::log(w / z));
+    }
+  }
+  // Likeliest sources first: their candidates fill a window's list early,
+  // so that the sorted-list cut-off skips most of the others.
+  for (std::vector<Incoming>& in : incoming_) {
+    std::stable_sort(in.begin(), in.end(),
+                     [](const Incoming& a, const Incoming& b) {
+                       return a.log_prob > b.log_prob;
+                     });
+  }
+}
+
+float PathSearch::Score(const std::vector<int>& windows,
+                        const std::vector<std::vector<float>>& evidence) const {
+  float score = std::log(evidence[0][windows[0]]);
+  for (size_t t = 1; t < windows.size(); ++t) {
+    float log_trans = kNoPath;
+    for (const Incoming& in : incoming_[windows[t]]) {
+      if (in.source == windows[t - 1]) {
+        log_trans = in.log_prob;
+        break;
+      }
+    }
+    if (log_trans == kNoPath) return kNoPath;
+    score += log_trans + std::log(evidence[t][windows[t]]);
+  }
+  return score;
+}
+
+void PathSearch::Run(const std::vector<std::vector<float>>& evidence,
+                     std::vector<ScoredPath>& out,
+                     const std::vector<std::vector<int>>& hints) {
+  out.clear();
+  const int frames = static_cast<int>(evidence.size());
+  if (frames == 0 || m_ == 0) return;
+  // Exact pruning: the hints are whole paths, so the p-th best of their
+  // scores is a lower bound on the p-th best path; a partial path that
+  // cannot reach it even with the best evidence and transition in every
+  // remaining frame cannot be among the p best.
+  float bound = kNoPath;
+  hint_scores_.clear();
+  for (const std::vector<int>& h : hints) {
+    if (static_cast<int>(h.size()) == frames)
+      hint_scores_.push_back(Score(h, evidence));
+  }
+  if (static_cast<int>(hint_scores_.size()) >= pool_) {
+    std::nth_element(hint_scores_.begin(), hint_scores_.begin() + (pool_ - 1),
+                     hint_scores_.end(), std::greater<float>());
+    bound = hint_scores_[pool_ - 1];
+  }
+  // reach_[t]: the most a partial path ending at frame t can still gain.
+  reach_.assign(frames, 0.0f);
+  for (int t = frames - 2; t >= 0; --t) {
+    float best = 0;
+    for (float e : evidence[t + 1]) best = std::max(best, e);
+    reach_[t] = reach_[t + 1] + std::log(best) + max_log_transition_;
+  }
+  // A small slack keeps float rounding from pruning a path the bound ties.
+  auto hopeless = [&](float score, int t) {
+    return score + reach_[t] < bound - 1e-3f;
+  };
+  const size_t stride = static_cast<size_t>(m_) * pool_;
+  entries_.resize(stride * frames);
+  counts_.assign(static_cast<size_t>(m_) * frames, 0);
+  auto list = [&](int t, int w) {
+    return &entries_[t * stride + static_cast<size_t>(w) * pool_];
+  };
+  for (int w = 0; w < m_; ++w) {
+    const float s0 = std::log(evidence[0][w]);
+    if (hopeless(s0, 0)) continue;
+    *list(0, w) = {s0, -1, -1};
+    counts_[w] = 1;
+  }
+  for (int t = 1; t < frames; ++t) {
+    for (int w = 0; w < m_; ++w) {
+      Entry* mine = list(t, w);
+      uint8_t& n = counts_[static_cast<size_t>(t) * m_ + w];
+      const float le = std::log(evidence[t][w]);
+      for (const Incoming& in : incoming_[w]) {
+        const Entry* prev = list(t - 1, in.source);
+        const int prev_n = counts_[static_cast<size_t>(t - 1) * m_ + in.source];
+        for (int r = 0; r < prev_n; ++r) {
+          const float s = prev[r].score + in.log_prob + le;
+          // The source's list is sorted: once one is too low, all are.
+          if ((n == pool_ && s <= mine[n - 1].score) || hopeless(s, t)) break;
+          // Insertion into the sorted list, dropping the worst when full.
+          int i = n == pool_ ? n - 1 : n++;
+          while (i > 0 && mine[i - 1].score < s) {
+            mine[i] = mine[i - 1];
+            --i;
+          }
+          mine[i] = {s, static_cast<int16_t>(in.source),
+                     static_cast<int16_t>(r)};
+        }
+      }
+    }
+  }
+  // The global p best over all end windows.
+  ends_.clear();
+  for (int w = 0; w < m_; ++w) {
+    const Entry* l = list(frames - 1, w);
+    const int n = counts_[static_cast<size_t>(frames - 1) * m_ + w];
+    for (int r = 0; r < n; ++r) ends_.push_back({l[r].score, w, r});
+  }
+  const size_t keep = std::min<size_t>(pool_, ends_.size());
+  std::partial_sort(ends_.begin(), ends_.begin() + keep, ends_.end(),
+                    [](const EndEntry& a, const EndEntry& b) {
+                      return a.score != b.score ? a.score > b.score
+                                                : a.window < b.window;
+                    });
+  for (size_t i = 0; i < keep; ++i) {
+    ScoredPath path{std::vector<int>(frames), ends_[i].score};
+    int w = ends_[i].window, r = ends_[i].rank;
+    for (int t = frames - 1; t >= 0; --t) {
+      path.windows[t] = w;
+      const Entry& e = list(t, w)[r];
+      w = e.prev_window;
+      r = e.prev_rank;
+    }
+    out.push_back(std::move(path));
+  }
+}
+
+std::vector<ScoredPath> BestPaths(
+    const std::vector<std::vector<float>>& evidence,
+    const std::vector<cv::Point2f>& centres, int pool_size,
+    float neighbourhood_px) {
+  std::vector<ScoredPath> out;
+  if (pool_size < 1) return out;
+  PathSearch search(centres, pool_size, neighbourhood_px);
+  search.Run(evidence, out, {});
+  return out;
+}
+
+std::vector<int> BandBins(int slide_frames, double fps, float low_hz,
+                          float high_hz) {
+  std::vector<int> bins;
+  for (int k = 1; k <= slide_frames / 2; ++k) {
+    const double f = k * fps / slide_frames;
+    if (f >= low_hz - 1e-9 && f <= high_hz + 1e-9) bins.push_back(k);
+  }
+  return bins;
+}
+
+MdpmTracker::MdpmTracker(const MdpmParams& params) : params_(params) {}
+
+void MdpmTracker::Reset() {
+  values_.clear();
+  times_.clear();
+  paths_.clear();
+}
+
+void MdpmTracker::Configure(cv::Size frame) {
+  frame_size_ = frame;
+  window_ = std::max(4, static_cast<int>(std::lround(params_.window_px *
+                                                     frame.width / 640.0)));
+  grid_ = cv::Size(std::max(1, frame.width / window_),
+                   std::max(1, frame.height / window_));
+  centres_.clear();
+  const cv::Point2f origin((frame.width - grid_.width * window_) * 0.5f,
+                           (frame.height - grid_.height * window_) * 0.5f);
+  for (int gy = 0; gy < grid_.height; ++gy) {
+    for (int gx = 0; gx < grid_.width; ++gx) {
+      centres_.emplace_back(origin.x + (gx + 0.5f) * window_,
+                            origin.y + (gy + 0.5f) * window_);
+    }
+  }
+  // Gaussian weights inside a window (sigma a third of its side), summing
+  // to one along each axis.
+  row_weights_.assign(window_, 0);
+  const float sigma = window_ / 3.0f, mid = (window_ - 1) * 0.5f;
+  float sum = 0;
+  for (int i = 0; i < window_; ++i) {
+    row_weights_[i] = std::exp(-0.5f * (i - mid) * (i - mid) / (sigma * sigma));
+    sum += row_weights_[i];
+  }
+  for (float& w : row_weights_) w /= sum;
+  col_weights_ = row_weights_;
+  search_.reset();
+  Reset();
+}
+
+void MdpmTracker::WindowValues(const cv::Mat& bgr, std::vector<float>& out) {
+  const cv::Mat* source;
+  if (params_.colour) {
+    cv::cvtColor(bgr, hsv_, cv::COLOR_BGR2HSV);
+    cv::inRange(hsv_, params_.colour->low, params_.colour->high, mask_);
+    source = &mask_;  // 0 or 255: its weighted mean is the share times 255.
+  } else {
+    cv::cvtColor(bgr, gray_, cv::COLOR_BGR2GRAY);
+    source = &gray_;
+  }
+  const int x0 = (frame_size_.width - grid_.width * window_) / 2;
+  const int y0 = (frame_size_.height - grid_.height * window_) / 2;
+  out.assign(static_cast<size_t>(grid_.area()), 0.0f);
+  std::vector<float> row_sums(grid_.width);
+  for (int gy = 0; gy < grid_.height; ++gy) {
+    for (int dy = 0; dy < window_; ++dy) {
+      const uint8_t* row = source->ptr<uint8_t>(y0 + gy * window_ + dy) + x0;
+      const float wy = col_weights_[dy];
+      for (int gx = 0; gx < grid_.width; ++gx) {
+        const uint8_t* px = row + gx * window_;
+        float s = 0;
+        for (int dx = 0; dx < window_; ++dx) s += row_weights_[dx] * px[dx];
+        out[gy * grid_.width + gx] += wy * s;
+      }
+    }
+  }
+}
+
+std::optional<MdpmDetection> MdpmTracker::Process(const cv::Mat& bgr,
+                                                  absl::Time time) {
+  if (bgr.empty() || bgr.type() != CV_8UC3) return std::nullopt;
+  if (bgr.size() != frame_size_) Configure(bgr.size());
+  std::vector<float> values;
+  WindowValues(bgr, values);
+  values_.push_back(std::move(values));
+  times_.push_back(time);
+  const int slide = params_.slide_frames;
+  while (static_cast<int>(values_.size()) > slide) {
+    values_.pop_front();
+    times_.pop_front();
+  }
+  if (static_cast<int>(values_.size()) < slide) return std::nullopt;
+  const double span = absl::ToDoubleSeconds(times_.back() - times_.front());
+  if (span <= 0) return std::nullopt;
+  const double fps = (slide - 1) / span;
+  const std::vector<int> bins =
+      BandBins(slide, fps, params_.band_low_hz, params_.band_high_hz);
+  if (bins.empty()) return std::nullopt;  // The frame rate cannot see the band.
+
+  const float in = 1.0f - params_.epsilon, out = params_.epsilon;
+  std::vector<std::vector<float>> evidence(slide);
+  for (int t = 0; t < slide; ++t) {
+    evidence[t].resize(values_[t].size());
+    for (size_t w = 0; w < values_[t].size(); ++w) {
+      const float v = values_[t][w];
+      evidence[t][w] =
+          v >= params_.range_low && v <= params_.range_high ? in : out;
+    }
+  }
+  const float radius =
+      params_.neighbourhood == 0 ? 0.0f : params_.neighbourhood * window_;
+  if (!search_) {
+    search_ = std::make_unique<PathSearch>(centres_, params_.pool_size, radius);
+  }
+  // Last frame's paths, slid by one frame and staying put in the new one,
+  // are whole paths of this slide: they bound the search.
+  hints_.clear();
+  for (const ScoredPath& old : paths_) {
+    std::vector<int> h(old.windows.begin() + 1, old.windows.end());
+    h.push_back(old.windows.back());
+    hints_.push_back(std::move(h));
+  }
+  search_->Run(evidence, paths_, hints_);
+  const std::vector<ScoredPath>& paths = paths_;
+
+  MdpmDetection best;
+  best.bin_hz = static_cast<float>(fps / slide);
+  std::vector<float> x(slide), detrended;
+  for (const ScoredPath& path : paths) {
+    for (int t = 0; t < slide; ++t) x[t] = values_[t][path.windows[t]];
+    detrended = x;
+    Detrend(detrended);
+    for (int k : bins) {
+      const float amplitude = Amplitude(detrended, k);
+      if (amplitude > best.score) {
+        best.score = amplitude;
+        best.frequency_hz = static_cast<float>(k * fps / slide);
+        best.windows = path.windows;
+        best.values = x;
+      }
+    }
+  }
+  if (best.score <= params_.threshold) return std::nullopt;
+
+  detrended = best.values;
+  Detrend(detrended);
+  for (int k = 0; k <= slide / 2; ++k)
+    best.spectrum.push_back(Amplitude(detrended, k));
+  // The box: the trajectory's windows without those far from its median.
+  std::vector<float> xs, ys;
+  for (int w : best.windows) {
+    xs.push_back(centres_[w].x);
+    ys.push_back(centres_[w].y);
+  }
+  auto median = [](std::vector<float> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  const cv::Point2f mid(median(xs), median(ys));
+  const int half = window_ / 2;
+  cv::Rect box;
+  for (int w : best.windows) {
+    if (cv::norm(centres_[w] - mid) > 2.0 * window_) continue;
+    const cv::Rect r(static_cast<int>(centres_[w].x) - half,
+                     static_cast<int>(centres_[w].y) - half, window_, window_);
+    box = box.area() == 0 ? r : (box | r);
+  }
+  best.box = box & cv::Rect(0, 0, frame_size_.width, frame_size_.height);
+  best.confidence = best.score / (best.score + params_.threshold);
+  return best;
+}
+
+}  // namespace diverlink::perception
