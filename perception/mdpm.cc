@@ -45,16 +45,22 @@ constexpr float kNoPath = -std::numeric_limits<float>::infinity();
 }  // namespace
 
 absl::StatusOr<HsvRange> FlipperColourPreset(absl::string_view name) {
-  // OpenCV 8-bit HSV: hue 0-180, saturation and value 0-255. Under water
-  // colours shift towards blue-green, so the ranges are wide in value.
-  if (name == "black")
+  // OpenCV 8-bit HSV: hue 0-180, saturation and value 0-255.
+  if (name == "black") {
     return HsvRange{cv::Scalar(0, 0, 0), cv::Scalar(180, 255, 70)};
-  if (name == "blue")
-    return HsvRange{cv::Scalar(95, 80, 30), cv::Scalar(130, 255, 255)};
-  if (name == "yellow")
-    return HsvRange{cv::Scalar(15, 70, 60), cv::Scalar(45, 255, 255)};
-  if (name == "white")
-    return HsvRange{cv::Scalar(0, 0, 170), cv::Scalar(180, 60, 255)};
+  }
+  // Deeper and more saturated than the water around it.
+  if (name == "blue") {
+    return HsvRange{cv::Scalar(100, 215, 40), cv::Scalar(135, 255, 120)};
+  }
+  // Yellow turns green-yellow.
+  if (name == "yellow") {
+    return HsvRange{cv::Scalar(20, 100, 50), cv::Scalar(75, 255, 255)};
+  }
+  // Paler and brighter than the water.
+  if (name == "white") {
+    return HsvRange{cv::Scalar(0, 0, 140), cv::Scalar(180, 180, 255)};
+  }
   return absl::InvalidArgumentError(
       absl::StrCat("unknown flipper colour \"", name,
                    "\" (known: black, blue, yellow, white)"));
@@ -76,6 +82,9 @@ absl::Status ValidateMdpmParams(const MdpmParams& p) {
     return bad("neighbourhood must be >= 0 (0: all windows)");
   if (!(p.range_low <= p.range_high))
     return bad("range_low must not exceed range_high");
+  if (!(p.min_share > 0 && p.min_share <= 1)) {
+    return bad("min_share must be in (0, 1]");
+  }
   if (!(p.band_low_hz > 0 && p.band_low_hz <= p.band_high_hz)) {
     return bad("the band must be 0 < band_low_hz <= band_high_hz");
   }
@@ -345,13 +354,15 @@ std::optional<MdpmDetection> MdpmTracker::Process(const cv::Mat& bgr,
   if (bins.empty()) return std::nullopt;  // The frame rate cannot see the band.
 
   const float in = 1.0f - params_.epsilon, out = params_.epsilon;
+  const float low =
+      params_.colour ? params_.min_share * 255.0f : params_.range_low;
+  const float high = params_.colour ? 255.0f : params_.range_high;
   std::vector<std::vector<float>> evidence(slide);
   for (int t = 0; t < slide; ++t) {
     evidence[t].resize(values_[t].size());
     for (size_t w = 0; w < values_[t].size(); ++w) {
       const float v = values_[t][w];
-      evidence[t][w] =
-          v >= params_.range_low && v <= params_.range_high ? in : out;
+      evidence[t][w] = v >= low && v <= high ? in : out;
     }
   }
   const float radius =

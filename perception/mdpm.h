@@ -48,7 +48,12 @@ struct HsvRange {
   cv::Scalar high;
 };
 
-// Flipper colour presets: "black", "blue", "yellow", "white".
+// Flipper colour presets: "black", "blue", "yellow", "white", as fins look
+// under water, where colours shift towards blue-green and lose saturation
+// (set from physics and the sim's train/val renders, not from real or test
+// frames). Blue fins in blue water and white fins in bright water overlap
+// the water's own colour; the presets separate them by saturation and
+// brightness as far as a fixed range can.
 absl::StatusOr<HsvRange> FlipperColourPreset(absl::string_view name);
 
 struct MdpmParams {
@@ -64,12 +69,14 @@ struct MdpmParams {
   // Transitions to windows farther than this many windows (centre to
   // centre) are cut; 0 keeps all (O(M^2) per frame).
   int neighbourhood = 3;
-  // Window values: mean intensity (0-255) in [range_low, range_high], or,
-  // with `colour` set, the share of pixels inside it (times 255) in that
-  // range.
+  // Window values and the range R of the evidence: the mean intensity
+  // (0-255) in [range_low, range_high]; or, with `colour` set, the share
+  // of the window's pixels inside that colour range, times 255, at least
+  // min_share * 255.
   float range_low = 0.0f;
   float range_high = 70.0f;
   std::optional<HsvRange> colour;
+  float min_share = 0.2f;
   // The swimming band and the detection threshold delta (see the header).
   float band_low_hz = 1.0f;
   float band_high_hz = 2.0f;

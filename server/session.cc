@@ -6,6 +6,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "opencv2/imgproc.hpp"
 #include "server/convert.h"
 
 namespace diverlink::server {
@@ -30,8 +31,7 @@ absl::Status CheckPipelines(const v1::PipelineConfig& p) {
   }
   // Only the pipelines this server version provides are accepted, so that a
   // robot never streams believing a detector runs when it does not.
-  if (p.diver_detector() != v1::DIVER_DETECTOR_UNSPECIFIED &&
-      p.diver_detector() != v1::DIVER_DETECTOR_NONE) {
+  if (p.diver_detector() == v1::DIVER_DETECTOR_CNN) {
     return absl::UnimplementedError(absl::StrCat(
         "diver detector ", v1::DiverDetector_Name(p.diver_detector()),
         " is not available in this server; use DIVER_DETECTOR_NONE"));
@@ -71,6 +71,44 @@ v1::PipelineConfig EffectivePipelines(const v1::PipelineConfig& requested) {
 void SetStatus(v1::FrameResult& result, const absl::Status& status) {
   result.mutable_status()->set_code(static_cast<int>(status.code()));
   result.mutable_status()->set_message(std::string(status.message()));
+}
+
+// The MDPM tracker's parameters from a session's options.
+absl::StatusOr<perception::MdpmParams> MdpmParamsFrom(
+    const v1::MdpmOptions& o) {
+  perception::MdpmParams p;
+  if (!o.flipper_colour().empty()) {
+    auto range = perception::FlipperColourPreset(o.flipper_colour());
+    if (!range.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "pipelines.mdpm.flipper_colour: ", range.status().message()));
+    }
+    p.colour = *range;
+  }
+  if (o.window_px() > 0) p.window_px = static_cast<int>(o.window_px());
+  if (o.slide_frames() > 0) p.slide_frames = static_cast<int>(o.slide_frames());
+  if (o.pool_size() > 0) p.pool_size = static_cast<int>(o.pool_size());
+  if (o.threshold() > 0) p.threshold = o.threshold();
+  if (o.intensity_low() > 0 || o.intensity_high() > 0) {
+    p.range_low = o.intensity_low();
+    p.range_high = o.intensity_high();
+  }
+  if (absl::Status s = perception::ValidateMdpmParams(p); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("pipelines.", s.message()));
+  }
+  return p;
+}
+
+void SetBox(const cv::Rect& r, int width, int height, v1::BoundingBox& px,
+            v1::BoundingBox& normalized) {
+  px.set_x_min(static_cast<float>(r.x));
+  px.set_y_min(static_cast<float>(r.y));
+  px.set_x_max(static_cast<float>(r.x + r.width));
+  px.set_y_max(static_cast<float>(r.y + r.height));
+  normalized.set_x_min(px.x_min() / static_cast<float>(width));
+  normalized.set_y_min(px.y_min() / static_cast<float>(height));
+  normalized.set_x_max(px.x_max() / static_cast<float>(width));
+  normalized.set_y_max(px.y_max() / static_cast<float>(height));
 }
 
 }  // namespace
@@ -119,16 +157,23 @@ absl::StatusOr<std::shared_ptr<Session>> Session::Create(
     }
     if (t > absl::ZeroDuration()) options.abandon_timeout = t;
   }
+  std::unique_ptr<perception::MdpmTracker> mdpm;
+  if (open.pipelines().diver_detector() == v1::DIVER_DETECTOR_MDPM) {
+    auto params = MdpmParamsFrom(open.pipelines().mdpm());
+    if (!params.ok()) return params.status();
+    mdpm = std::make_unique<perception::MdpmTracker>(*params);
+  }
   return std::shared_ptr<Session>(
       new Session(std::move(id), open, std::move(grammar_name),
-                  std::move(grammar), options, defaults, now));
+                  std::move(grammar), options, std::move(mdpm), defaults, now));
 }
 
 Session::Session(std::string id, const v1::OpenSession& open,
                  std::string grammar_name,
                  std::shared_ptr<const fsm::Grammar> grammar,
-                 fsm::DecoderOptions options, const SessionDefaults& defaults,
-                 absl::Time now)
+                 fsm::DecoderOptions options,
+                 std::unique_ptr<perception::MdpmTracker> mdpm,
+                 const SessionDefaults& defaults, absl::Time now)
     : id_(std::move(id)),
       robot_(open.robot()),
       pipelines_(EffectivePipelines(open.pipelines())),
@@ -138,7 +183,8 @@ Session::Session(std::string id, const v1::OpenSession& open,
       max_watchers_(defaults.max_watchers),
       watch_queue_size_(defaults.watch_queue_size),
       create_time_(now),
-      decoder_(std::move(grammar), options) {}
+      decoder_(std::move(grammar), options),
+      mdpm_(std::move(mdpm)) {}
 
 Session::~Session() { Close(); }
 
@@ -170,6 +216,7 @@ void Session::ProcessFrame(const v1::Frame& frame, absl::Time received,
   absl::Status status = CheckFrame(frame);
 
   std::optional<fsm::GesturePair> observation;
+  cv::Mat decoded;
   if (status.ok() && frame.has_client_token()) {
     auto obs = ToObservation(frame.client_token());
     if (obs.ok()) {
@@ -188,14 +235,13 @@ void Session::ProcessFrame(const v1::Frame& frame, absl::Time received,
     if (image.ok()) {
       result.set_image_width(static_cast<uint32_t>(image->cols));
       result.set_image_height(static_cast<uint32_t>(image->rows));
+      decoded = *std::move(image);
     } else {
       status = absl::Status(image.status().code(),
                             absl::StrCat("image: ", image.status().message()));
     }
     ToProto(absl::Now() - start,
             *result.mutable_timings()->mutable_image_decode());
-    // The diver detector and gesture recognizer run on `image` here once the
-    // server provides them; the session has already refused to open with any.
   }
 
   if (!status.ok()) {
@@ -209,6 +255,7 @@ void Session::ProcessFrame(const v1::Frame& frame, absl::Time received,
     last_capture_time_ = std::max(last_capture_time_, capture_time);
     last_frame_time_ = received;
     RecordFrameRate(received);
+    if (!decoded.empty()) DetectDiver(decoded, last_capture_time_, result);
 
     if (pending_reset_) {
       v1::DecoderEvent* e = result.add_events();
@@ -264,6 +311,27 @@ void Session::ProcessFrame(const v1::Frame& frame, absl::Time received,
   ToProto(total, *result.mutable_timings()->mutable_total());
   latency_sum_ += total;
   for (const std::shared_ptr<WatchQueue>& w : watchers_) w->Push(result);
+}
+
+void Session::DetectDiver(const cv::Mat& image, absl::Time capture_time,
+                          v1::FrameResult& result) {
+  if (!mdpm_) return;
+  const absl::Time start = absl::Now();
+  cv::Mat bgr = image;
+  if (image.channels() == 1) cv::cvtColor(image, bgr, cv::COLOR_GRAY2BGR);
+  if (std::optional<perception::MdpmDetection> d =
+          mdpm_->Process(bgr, capture_time)) {
+    v1::DiverDetection* diver = result.add_divers();
+    SetBox(d->box, image.cols, image.rows, *diver->mutable_box(),
+           *diver->mutable_normalized_box());
+    diver->set_object_class(v1::DiverDetection::DIVER);
+    diver->set_confidence(d->confidence);
+    diver->set_source(v1::DETECTION_SOURCE_MDPM);
+    // MDPM follows one diver: its detections form one track.
+    diver->set_track_id(1);
+  }
+  ToProto(absl::Now() - start,
+          *result.mutable_timings()->mutable_diver_detection());
 }
 
 void Session::RecordFrameRate(absl::Time received) {

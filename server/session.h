@@ -26,6 +26,7 @@
 #include "diverlink/v1/diverlink.pb.h"
 #include "fsm/decoder.h"
 #include "perception/image_decoder.h"
+#include "perception/mdpm.h"
 #include "server/watch_queue.h"
 
 namespace diverlink::server {
@@ -88,14 +89,18 @@ class Session {
  private:
   Session(std::string id, const v1::OpenSession& open, std::string grammar_name,
           std::shared_ptr<const fsm::Grammar> grammar,
-          fsm::DecoderOptions options, const SessionDefaults& defaults,
-          absl::Time now);
+          fsm::DecoderOptions options,
+          std::unique_ptr<perception::MdpmTracker> mdpm,
+          const SessionDefaults& defaults, absl::Time now);
 
   absl::Status CheckFrame(const v1::Frame& frame) const
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void FillDecoderState(v1::DecoderState& out) const
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void RecordFrameRate(absl::Time received) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Runs the session's diver detector, if any, on a decoded frame.
+  void DetectDiver(const cv::Mat& image, absl::Time capture_time,
+                   v1::FrameResult& result) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const std::string id_;
   const v1::RobotInfo robot_;
@@ -109,6 +114,8 @@ class Session {
 
   mutable absl::Mutex mu_;
   fsm::Decoder decoder_ ABSL_GUARDED_BY(mu_);
+  // The diver detector's per-session state (null: none runs).
+  std::unique_ptr<perception::MdpmTracker> mdpm_ ABSL_GUARDED_BY(mu_);
   std::optional<uint64_t> last_sequence_ ABSL_GUARDED_BY(mu_);
   absl::Time last_capture_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   absl::Time last_frame_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();

@@ -27,7 +27,7 @@ target_compile_definitions(diverlink_test_support PRIVATE DIVERLINK_BINARY_DIR="
 target_link_libraries(diverlink_test_support PUBLIC absl::statusor absl::time PRIVATE absl::strings diverlink_warnings)
 
 diverlink_test(server_integration_test server_integration_test.cc
-  diverlink_test_support diverlink_client diverlink_test_grpc_proto ${OpenCV_LIBS})
+  diverlink_test_support diverlink_client diverlink_test_grpc_proto diverlink_sim ${OpenCV_LIBS})
 add_dependencies(server_integration_test diverlinkd)
 
 # The independent client: Debian's python3-grpcio, with stubs generated at

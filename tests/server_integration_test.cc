@@ -24,6 +24,8 @@
 #include "gtest/gtest.h"
 #include "opencv2/imgcodecs.hpp"
 #include "opencv2/imgproc.hpp"
+#include "sim/renderer.h"
+#include "sim/simulation.h"
 #include "tests/server_process.h"
 
 namespace diverlink {
@@ -667,6 +669,81 @@ TEST_F(ServerTest, AnalyzeImageDecodesOneImage) {
   req.mutable_image()->set_data("garbage");
   grpc::Status s = stub_->AnalyzeImage(&bad_ctx, req, &resp);
   EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+}
+
+TEST_F(ServerTest, MdpmSessionGetsDiverBoxesOfASyntheticSwimmer) {
+  sim::Scenario scenario;
+  scenario.set_preset("pool");
+  scenario.set_seed(2);
+  scenario.set_frames(45);
+  scenario.set_fps(10);
+  scenario.mutable_camera()->mutable_position()->set_z(-1.6f);
+  sim::Swimmer* swimmer = scenario.add_swimmer();
+  swimmer->mutable_start()->set_y(3.0f);
+  swimmer->mutable_start()->set_z(-1.5f);
+  swimmer->set_kick_hz(1.5f);
+  swimmer->set_speed_mps(0.2f);
+  swimmer->set_fins("yellow");
+  auto simulation = sim::Simulation::Create(scenario);
+  ASSERT_TRUE(simulation.ok()) << simulation.status();
+  sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
+
+  v1::OpenSession open;
+  open.set_session_id("mdpm-swimmer");
+  open.mutable_pipelines()->set_diver_detector(v1::DIVER_DETECTOR_MDPM);
+  open.mutable_pipelines()->mutable_mdpm()->set_flipper_colour("yellow");
+  auto stream = SessionStream::Open(*stub_, open, absl::Seconds(60));
+  ASSERT_TRUE(stream.ok()) << stream.status();
+  EXPECT_EQ((*stream)->opened().session().pipelines().diver_detector(),
+            v1::DIVER_DETECTOR_MDPM);
+  int detections = 0, on_the_diver = 0;
+  for (int f = 0; f < simulation->frames(); ++f) {
+    sim::FrameTruth truth;
+    const cv::Mat image = renderer.Render(simulation->At(f), f, &truth);
+    std::vector<uchar> jpeg;
+    cv::imencode(".jpg", image, jpeg, {cv::IMWRITE_JPEG_QUALITY, 90});
+    v1::Frame frame;
+    frame.set_sequence(static_cast<uint64_t>(f) + 1);
+    *frame.mutable_capture_time() =
+        google::protobuf::util::TimeUtil::MillisecondsToTimestamp(
+            1'800'000'000'000 + f * 100);
+    frame.mutable_image()->set_encoding(v1::Image::JPEG);
+    frame.mutable_image()->set_data(std::string(jpeg.begin(), jpeg.end()));
+    auto r = (*stream)->Send(frame);
+    ASSERT_TRUE(r.ok()) << r.status();
+    ASSERT_EQ(r->status().code(), 0) << r->status().message();
+    if (f < 14) {
+      EXPECT_EQ(r->divers_size(), 0) << "before T frames";
+    }
+    for (const v1::DiverDetection& d : r->divers()) {
+      ++detections;
+      EXPECT_EQ(d.source(), v1::DETECTION_SOURCE_MDPM);
+      EXPECT_EQ(d.object_class(), v1::DiverDetection::DIVER);
+      EXPECT_GT(d.confidence(), 0.5f);
+      EXPECT_NEAR(d.normalized_box().x_max(), d.box().x_max() / 640.0f, 1e-4);
+      const cv::Rect box(static_cast<int>(d.box().x_min()),
+                         static_cast<int>(d.box().y_min()),
+                         static_cast<int>(d.box().x_max() - d.box().x_min()),
+                         static_cast<int>(d.box().y_max() - d.box().y_min()));
+      if ((box & truth.divers[0].box).area() > 0) ++on_the_diver;
+    }
+  }
+  EXPECT_GE(detections, 10) << "of 31 frames after the slide filled";
+  EXPECT_EQ(on_the_diver, detections);
+}
+
+TEST_F(ServerTest, BadMdpmOptionsAreRefusedAtOpen) {
+  v1::OpenSession open;
+  open.mutable_pipelines()->set_diver_detector(v1::DIVER_DETECTOR_MDPM);
+  open.mutable_pipelines()->mutable_mdpm()->set_flipper_colour("pink");
+  auto s = SessionStream::Open(*stub_, open, absl::Seconds(10));
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(s.status().message()), HasSubstr("pink"));
+  open.mutable_pipelines()->mutable_mdpm()->set_flipper_colour("");
+  open.mutable_pipelines()->mutable_mdpm()->set_slide_frames(2);
+  s = SessionStream::Open(*stub_, open, absl::Seconds(10));
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(s.status().message()), HasSubstr("slide_frames"));
 }
 
 TEST_F(ServerTest, HealthAndReflectionAnswer) {
