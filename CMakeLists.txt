@@ -32,6 +32,7 @@ endif()
 
 include(cmake/DiverlinkProto.cmake)
 
+add_subdirectory(common)
 add_subdirectory(proto)
 add_subdirectory(fsm)
 add_subdirectory(perception)

@@ -15,5 +15,5 @@ configure_file(builtin_grammars.cc.in ${CMAKE_CURRENT_BINARY_DIR}/builtin_gramma
 add_library(diverlink_fsm STATIC grammar.cc decoder.cc ${CMAKE_CURRENT_BINARY_DIR}/builtin_grammars.cc)
 target_include_directories(diverlink_fsm PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_fsm
-  PUBLIC diverlink_grammar_proto absl::status absl::statusor absl::strings absl::time
+  PUBLIC diverlink_grammar_proto diverlink_common absl::status absl::statusor absl::strings absl::time
   PRIVATE absl::flat_hash_map diverlink_warnings)

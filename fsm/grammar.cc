@@ -2,16 +2,14 @@
 
 #include "fsm/grammar.h"
 
-#include <fstream>
 #include <limits>
-#include <sstream>
 #include <utility>
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "common/textproto.h"
 #include "fsm/grammar.pb.h"
-#include "google/protobuf/io/tokenizer.h"
 #include "google/protobuf/text_format.h"
 
 namespace diverlink::fsm {
@@ -26,20 +24,6 @@ using ::diverlink::grammar::TokenDef;
 using StateProto = ::diverlink::grammar::State;
 using TransitionProto = ::diverlink::grammar::Transition;
 using EffectProto = ::diverlink::grammar::Effect;
-
-// Collects the first text-format syntax error with its 1-based position.
-class FirstErrorCollector : public google::protobuf::io::ErrorCollector {
- public:
-  void AddError(int line, google::protobuf::io::ColumnNumber column,
-                const std::string& message) override {
-    if (!error_.empty()) return;
-    error_ = absl::StrCat(line + 1, ":", column + 1, ": ", message);
-  }
-  const std::string& error() const { return error_; }
-
- private:
-  std::string error_;
-};
 
 uint8_t EffectBit(EffectProto effect);
 
@@ -303,26 +287,20 @@ absl::StatusOr<std::shared_ptr<const Grammar>> Grammar::Parse(
     absl::string_view text, absl::string_view source) {
   GrammarProto proto;
   TextFormat::ParseInfoTree locations;
-  FirstErrorCollector errors;
-  TextFormat::Parser parser;
-  parser.RecordErrorsTo(&errors);
-  parser.WriteLocationsTo(&locations);
-  if (!parser.ParseFromString(std::string(text), &proto)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(source, ":", errors.error()));
+  if (absl::Status s = ParseTextProto(text, source, proto, &locations);
+      !s.ok()) {
+    return s;
   }
   return GrammarBuilder(proto, locations, source).Build();
 }
 
 absl::StatusOr<std::shared_ptr<const Grammar>> Grammar::LoadFile(
     const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) {
-    return absl::NotFoundError(absl::StrCat("cannot read grammar file ", path));
+  std::string text;
+  if (absl::Status s = ReadTextFile(path, text); !s.ok()) {
+    return absl::NotFoundError(absl::StrCat("grammar: ", s.message()));
   }
-  std::ostringstream text;
-  text << in.rdbuf();
-  return Parse(text.str(), path);
+  return Parse(text, path);
 }
 
 }  // namespace diverlink::fsm

@@ -8,7 +8,7 @@ target_include_directories(diverlink_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_server
   PUBLIC diverlink_api_proto diverlink_fsm diverlink_perception gRPC::grpc++
          absl::synchronization absl::time absl::status absl::statusor
-  PRIVATE diverlink_server_config_proto gRPC::grpc++_reflection absl::flat_hash_set absl::strings absl::str_format
+  PRIVATE diverlink_server_config_proto diverlink_common gRPC::grpc++_reflection absl::flat_hash_set absl::strings absl::str_format
           diverlink_warnings)
 
 add_executable(diverlinkd main.cc)

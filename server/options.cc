@@ -3,30 +3,14 @@
 #include "server/options.h"
 
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "google/protobuf/io/tokenizer.h"
-#include "google/protobuf/text_format.h"
+#include "common/textproto.h"
 #include "server/config.pb.h"
 
 namespace diverlink::server {
 namespace {
-
-class FirstErrorCollector : public google::protobuf::io::ErrorCollector {
- public:
-  void AddError(int line, google::protobuf::io::ColumnNumber column,
-                const std::string& message) override {
-    if (error_.empty())
-      error_ = absl::StrCat(line + 1, ":", column + 1, ": ", message);
-  }
-  const std::string& error() const { return error_; }
-
- private:
-  std::string error_;
-};
 
 absl::Duration FromProto(const google::protobuf::Duration& d) {
   return absl::Seconds(d.seconds()) + absl::Nanoseconds(d.nanos());
@@ -35,21 +19,10 @@ absl::Duration FromProto(const google::protobuf::Duration& d) {
 }  // namespace
 
 absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in)
-    return absl::NotFoundError(absl::StrCat("cannot read config file ", path));
-  std::ostringstream text;
-  text << in.rdbuf();
-
+  ServerConfig config;
+  if (absl::Status s = ReadTextProtoFile(path, config); !s.ok()) return s;
   // Built on a copy so that a file with an error changes nothing.
   ServerOptions options = result;
-  ServerConfig config;
-  FirstErrorCollector errors;
-  google::protobuf::TextFormat::Parser parser;
-  parser.RecordErrorsTo(&errors);
-  if (!parser.ParseFromString(text.str(), &config)) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ":", errors.error()));
-  }
 
   if (config.listen_size() > 0) {
     options.listen.assign(config.listen().begin(), config.listen().end());

@@ -4,16 +4,13 @@
 
 #include <algorithm>
 #include <cmath>
-#include <fstream>
 #include <random>
-#include <sstream>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
+#include "common/textproto.h"
 #include "fsm/builtin_grammars.h"
-#include "google/protobuf/io/tokenizer.h"
-#include "google/protobuf/text_format.h"
 
 namespace diverlink::sim {
 namespace {
@@ -21,19 +18,6 @@ namespace {
 constexpr float kDeg = static_cast<float>(M_PI) / 180.0f;
 
 Eigen::Vector3f ToEigen(const Vec3& v) { return {v.x(), v.y(), v.z()}; }
-
-class FirstErrorCollector : public google::protobuf::io::ErrorCollector {
- public:
-  void AddError(int line, google::protobuf::io::ColumnNumber column,
-                const std::string& message) override {
-    if (error_.empty())
-      error_ = absl::StrCat(line + 1, ":", column + 1, ": ", message);
-  }
-  const std::string& error() const { return error_; }
-
- private:
-  std::string error_;
-};
 
 std::optional<cv::Vec3f> GearColour(const std::string& name) {
   if (name == "black") return cv::Vec3f(0.04f, 0.04f, 0.04f);
@@ -86,18 +70,8 @@ InstructionTokens(const std::string& instruction) {
 }
 
 absl::StatusOr<Scenario> Simulation::LoadScenario(const std::string& path) {
-  std::ifstream in(path);
-  if (!in)
-    return absl::NotFoundError(absl::StrCat("cannot read scenario ", path));
-  std::ostringstream text;
-  text << in.rdbuf();
   Scenario scenario;
-  FirstErrorCollector errors;
-  google::protobuf::TextFormat::Parser parser;
-  parser.RecordErrorsTo(&errors);
-  if (!parser.ParseFromString(text.str(), &scenario)) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ":", errors.error()));
-  }
+  if (absl::Status s = ReadTextProtoFile(path, scenario); !s.ok()) return s;
   return scenario;
 }
 
