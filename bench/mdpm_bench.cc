@@ -36,7 +36,12 @@ void BM_MdpmProcess(benchmark::State& state) {
   static const std::vector<cv::Mat> frames = SwimmerFrames(60);
   perception::MdpmParams params;
   params.pool_size = 10;
-  if (state.range(0) == 1) params.colour = *perception::FlipperColourPreset("black");
+  if (state.range(0) == 1) {
+    params.colour = *perception::FlipperColourPreset("black");
+  } else {
+    // Dark windows: the black fins against the bright pool floor.
+    params.range_high = 100;
+  }
   perception::MdpmTracker tracker(params);
   int64_t frame = 0, detections = 0;
   for (auto _ : state) {

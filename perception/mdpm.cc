@@ -291,42 +291,49 @@ void MdpmTracker::Configure(cv::Size frame) {
   }
   // Gaussian weights inside a window (sigma a third of its side), summing
   // to one along each axis.
-  row_weights_.assign(window_, 0);
-  const float sigma = window_ / 3.0f, mid = (window_ - 1) * 0.5f;
+  cell_ = window_ >= 8 ? window_ / 2 : window_;
+  weights_.assign(cell_, 0);
+  const float sigma = cell_ / 3.0f, mid = (cell_ - 1) * 0.5f;
   float sum = 0;
-  for (int i = 0; i < window_; ++i) {
-    row_weights_[i] = std::exp(-0.5f * (i - mid) * (i - mid) / (sigma * sigma));
-    sum += row_weights_[i];
+  for (int i = 0; i < cell_; ++i) {
+    weights_[i] = std::exp(-0.5f * (i - mid) * (i - mid) / (sigma * sigma));
+    sum += weights_[i];
   }
-  for (float& w : row_weights_) w /= sum;
-  col_weights_ = row_weights_;
+  for (float& w : weights_) w /= sum;
   search_.reset();
   Reset();
 }
 
 void MdpmTracker::WindowValues(const cv::Mat& bgr, std::vector<float>& out) {
+  // The grid's area, averaged down to `cell_` pixels a window: a window's
+  // Gaussian-weighted mean hardly changes, and colour conversion and
+  // weighting get four times cheaper.
+  const cv::Rect area((frame_size_.width - grid_.width * window_) / 2,
+                      (frame_size_.height - grid_.height * window_) / 2,
+                      grid_.width * window_, grid_.height * window_);
+  cv::resize(bgr(area), small_,
+             cv::Size(grid_.width * cell_, grid_.height * cell_), 0, 0,
+             cv::INTER_AREA);
   const cv::Mat* source;
   if (params_.colour) {
-    cv::cvtColor(bgr, hsv_, cv::COLOR_BGR2HSV);
+    cv::cvtColor(small_, hsv_, cv::COLOR_BGR2HSV);
     cv::inRange(hsv_, params_.colour->low, params_.colour->high, mask_);
     source = &mask_;  // 0 or 255: its weighted mean is the share times 255.
   } else {
-    cv::cvtColor(bgr, gray_, cv::COLOR_BGR2GRAY);
+    cv::cvtColor(small_, gray_, cv::COLOR_BGR2GRAY);
     source = &gray_;
   }
-  const int x0 = (frame_size_.width - grid_.width * window_) / 2;
-  const int y0 = (frame_size_.height - grid_.height * window_) / 2;
   out.assign(static_cast<size_t>(grid_.area()), 0.0f);
-  std::vector<float> row_sums(grid_.width);
   for (int gy = 0; gy < grid_.height; ++gy) {
-    for (int dy = 0; dy < window_; ++dy) {
-      const uint8_t* row = source->ptr<uint8_t>(y0 + gy * window_ + dy) + x0;
-      const float wy = col_weights_[dy];
+    for (int dy = 0; dy < cell_; ++dy) {
+      const uint8_t* row = source->ptr<uint8_t>(gy * cell_ + dy);
+      const float wy = weights_[dy];
+      float* values = &out[gy * grid_.width];
       for (int gx = 0; gx < grid_.width; ++gx) {
-        const uint8_t* px = row + gx * window_;
+        const uint8_t* px = row + gx * cell_;
         float s = 0;
-        for (int dx = 0; dx < window_; ++dx) s += row_weights_[dx] * px[dx];
-        out[gy * grid_.width + gx] += wy * s;
+        for (int dx = 0; dx < cell_; ++dx) s += weights_[dx] * px[dx];
+        values[gx] += wy * s;
       }
     }
   }

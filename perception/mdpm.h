@@ -192,7 +192,8 @@ class MdpmTracker {
   cv::Size grid_;
   int window_ = 0;
   std::vector<cv::Point2f> centres_;
-  std::vector<float> row_weights_, col_weights_;
+  int cell_ = 0;                // Pixels a window is averaged down to.
+  std::vector<float> weights_;  // Gaussian weights across a cell.
   std::unique_ptr<PathSearch> search_;
   std::vector<ScoredPath> paths_;
   std::vector<std::vector<int>> hints_;
@@ -200,7 +201,7 @@ class MdpmTracker {
   std::deque<std::vector<float>> values_;
   std::deque<absl::Time> times_;
   // Scratch.
-  cv::Mat gray_, hsv_, mask_;
+  cv::Mat small_, gray_, hsv_, mask_;
 };
 
 }  // namespace diverlink::perception
