@@ -95,6 +95,7 @@ struct Renderer::Impl {
   cv::Mat caustic_frac;
   cv::Mat range;  // CV_32FC1, metres to the background.
   cv::Scalar white_balance = cv::Scalar::all(1);  // Per-channel camera gain.
+  cv::Mat motion_kernel;  // CV_32F; empty: no motion blur.
 
   cv::Mat radiance;  // CV_32FC3, the frame being drawn.
   cv::Mat caustic;   // CV_32FC1.
@@ -109,6 +110,20 @@ struct Renderer::Impl {
         wall(PoolWall(environment.seed + 1)),
         surface(SurfaceFromBelow(environment.seed + 2)),
         caustics(environment.seed + 3) {
+    if (environment.motion_blur_px > 0) {
+      // A normalised line of the streak's length through the kernel's
+      // centre.
+      const int size =
+          2 * static_cast<int>(std::ceil(environment.motion_blur_px / 2)) + 1;
+      motion_kernel = cv::Mat::zeros(size, size, CV_32F);
+      const cv::Point2f c((size - 1) / 2.0f, (size - 1) / 2.0f);
+      const cv::Point2f d(std::cos(environment.motion_blur_angle),
+                          std::sin(environment.motion_blur_angle));
+      const float half = environment.motion_blur_px / 2;
+      cv::line(motion_kernel, c - d * half, c + d * half, cv::Scalar(1), 1,
+               cv::LINE_AA);
+      motion_kernel /= cv::sum(motion_kernel)[0];
+    }
     // Sensor noise in 8-bit steps, drawn once: each frame picks a tile and
     // a row offset.
     cv::RNG rng(environment.seed * 7919 + 11);
@@ -291,6 +306,7 @@ cv::Mat Renderer::Impl::Finish(std::mt19937_64& rng, double time_s) {
   // The lens and the water's forward scatter soften every edge a little;
   // sensor noise comes after the optics.
   cv::GaussianBlur(out, out, cv::Size(3, 3), 0.8);
+  if (!motion_kernel.empty()) cv::filter2D(out, out, -1, motion_kernel);
   // Noise as a saturating add of its positive part and subtract of its
   // negative part, from a random tile at a random row offset.
   const int tile = std::uniform_int_distribution<int>(0, kNoiseTiles - 1)(rng);

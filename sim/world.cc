@@ -49,6 +49,11 @@ Environment MakeEnvironment(Preset preset, uint64_t seed) {
   }
   env.jpeg_quality = static_cast<int>(uniform(60, 95));
   env.white_balance = uniform(0.3f, 0.8f);
+  // A third of the episodes shake a little.
+  if (uniform(0, 1) < 0.3f) {
+    env.motion_blur_px = uniform(1.5f, 4.0f);
+    env.motion_blur_angle = uniform(0.0f, 3.1416f);
+  }
   return env;
 }
 

@@ -41,6 +41,10 @@ struct Environment {
   // How far the camera's automatic white balance pulls the background's
   // mean colour towards grey (0: not at all, 1: fully), as cameras do.
   float white_balance = 0.0f;
+  // Motion blur of camera shake: a streak this long (pixels) at this angle
+  // (radians); 0: none.
+  float motion_blur_px = 0.0f;
+  float motion_blur_angle = 0.0f;
   uint64_t seed = 1;
 };
 

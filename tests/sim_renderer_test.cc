@@ -65,6 +65,36 @@ TEST(SimRendererTest, SameSeedGivesTheSameFramesBitForBit) {
             0);
 }
 
+TEST(SimRendererTest, MotionBlurStreaksTheFrameAndStaysDeterministic) {
+  const Simulation sim = MustCreate(SwimmerScenario("pool", 11));
+  Environment sharp = sim.environment();
+  sharp.motion_blur_px = 0;
+  sharp.sensor_noise = 0;
+  sharp.jpeg_quality = 0;
+  Environment shaken = sharp;
+  shaken.motion_blur_px = 4;
+  shaken.motion_blur_angle = 0;  // Horizontal.
+  Renderer a(sim.intrinsics(), sharp), b(sim.intrinsics(), shaken),
+      c(sim.intrinsics(), shaken);
+  const cv::Mat x = a.Render(sim.At(5), 5, nullptr);
+  const cv::Mat y = b.Render(sim.At(5), 5, nullptr);
+  EXPECT_EQ(cv::norm(y, c.Render(sim.At(5), 5, nullptr), cv::NORM_INF), 0);
+  // Horizontal streaks take energy out of horizontal gradients (L2: blur
+  // keeps an edge's total variation but spreads it), more than vertical.
+  cv::Mat dx_sharp, dx_blur, dy_blur;
+  cv::Sobel(x, dx_sharp, CV_32F, 1, 0);
+  cv::Sobel(y, dx_blur, CV_32F, 1, 0);
+  cv::Sobel(y, dy_blur, CV_32F, 0, 1);
+  cv::Mat dy_sharp;
+  cv::Sobel(x, dy_sharp, CV_32F, 0, 1);
+  const double x_kept =
+      cv::norm(dx_blur, cv::NORM_L2SQR) / cv::norm(dx_sharp, cv::NORM_L2SQR);
+  const double y_kept =
+      cv::norm(dy_blur, cv::NORM_L2SQR) / cv::norm(dy_sharp, cv::NORM_L2SQR);
+  EXPECT_LT(x_kept, 0.8);
+  EXPECT_LT(x_kept, y_kept);
+}
+
 TEST(SimRendererTest, DiverTruthMatchesTheDrawnPixels) {
   for (const std::string preset : {"pool", "reef", "murky"}) {
     const Simulation sim = MustCreate(SwimmerScenario(preset, 3));
