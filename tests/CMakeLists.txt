@@ -1,6 +1,4 @@
 # SPDX-License-Identifier: Apache-2.0
-include(GoogleTest)
-
 # diverlink_test(<name> <source> <libraries>...): a GoogleTest binary whose
 # tests CTest lists one by one.
 function(diverlink_test name source)

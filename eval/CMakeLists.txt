@@ -1,0 +1,20 @@
+# SPDX-License-Identifier: Apache-2.0
+# Evaluation tools: diverlink-eval (for now the MDPM tracker's accuracy on
+# synthetic and real frames; see README.md and ../docs/mdpm.md).
+add_library(diverlink_eval STATIC mdpm_eval.cc mdpm_figure.cc mdpm_metrics.cc)
+target_include_directories(diverlink_eval PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(diverlink_eval
+  PUBLIC diverlink_perception diverlink_sim ${OpenCV_LIBS}
+  PRIVATE absl::strings absl::str_format diverlink_warnings)
+
+add_executable(diverlink-eval main.cc)
+target_link_libraries(diverlink-eval PRIVATE diverlink_eval absl::flags absl::flags_parse
+                      absl::flags_usage absl::strings diverlink_warnings)
+install(TARGETS diverlink-eval RUNTIME DESTINATION bin)
+
+if(DIVERLINK_BUILD_TESTS)
+  add_executable(mdpm_metrics_test mdpm_metrics_test.cc)
+  target_link_libraries(mdpm_metrics_test PRIVATE diverlink_eval GTest::gtest_main
+                        diverlink_warnings)
+  gtest_discover_tests(mdpm_metrics_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+endif()

@@ -1,0 +1,86 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// diverlink-eval: accuracy of the project's perception on synthetic and
+// real frames, counted as ../shared/spec/metrics.md says.
+//
+//   diverlink-eval mdpm --split=val|test [--episodes_per_case=8]
+//                  [--frames=90] [--out_dir=DIR] [--compare]
+//   diverlink-eval mdpm --real=../shared/data/real/pool-diver
+//
+// See eval/README.md and docs/mdpm.md.
+
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "eval/mdpm_eval.h"
+#include "opencv2/core/utility.hpp"
+#include "sim/dataset.h"
+
+ABSL_FLAG(std::string, split, "",
+          "mdpm: synthetic seeds from this split: val (tuning) or test "
+          "(reserved for final numbers).");
+ABSL_FLAG(int, episodes_per_case, 8,
+          "mdpm: episodes per case and per negative kind.");
+ABSL_FLAG(int, frames, 90, "mdpm: frames per episode.");
+ABSL_FLAG(std::string, out_dir, "",
+          "mdpm: write the trajectory figures here (none when empty).");
+ABSL_FLAG(bool, compare, false,
+          "mdpm: also print every candidate feature rule (val only).");
+ABSL_FLAG(std::string, real, "",
+          "mdpm: run on the real frames in this folder instead of the sim "
+          "(read in place; skipped when absent).");
+
+namespace {
+
+int Fail(const absl::Status& status) {
+  std::fprintf(stderr, "diverlink-eval: %s\n",
+               std::string(status.message()).c_str());
+  return 1;
+}
+
+int Mdpm() {
+  const std::string real = absl::GetFlag(FLAGS_real);
+  if (!real.empty()) {
+    const absl::Status s = diverlink::eval::RunRealEval(real, stdout);
+    return s.ok() ? 0 : Fail(s);
+  }
+  const std::string split_name = absl::GetFlag(FLAGS_split);
+  if (split_name.empty()) {
+    return Fail(absl::InvalidArgumentError(
+        "mdpm: give --split=val|test or --real=DIR"));
+  }
+  auto split = diverlink::sim::SplitFromName(split_name);
+  if (!split.ok()) return Fail(split.status());
+  if (*split == diverlink::sim::Split::kTrain) {
+    return Fail(absl::InvalidArgumentError(
+        "mdpm: evaluate on val or test (nothing here is trained)"));
+  }
+  diverlink::eval::SyntheticEvalOptions options;
+  options.split = *split;
+  options.episodes_per_case = absl::GetFlag(FLAGS_episodes_per_case);
+  options.frames = absl::GetFlag(FLAGS_frames);
+  options.out_dir = absl::GetFlag(FLAGS_out_dir);
+  options.compare = absl::GetFlag(FLAGS_compare);
+  const absl::Status s = diverlink::eval::RunSyntheticEval(options, stdout);
+  return s.ok() ? 0 : Fail(s);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage(
+      "diverlink-eval mdpm --split=val|test [--episodes_per_case=N] "
+      "[--frames=N] [--out_dir=DIR] [--compare] | mdpm --real=DIR: accuracy "
+      "of the MDPM diver tracker.");
+  std::vector<char*> args = absl::ParseCommandLine(argc, argv);
+  // One core, as the timings in docs/mdpm.md are stated.
+  cv::setNumThreads(1);
+  const std::string command = args.size() > 1 ? args[1] : "";
+  if (command == "mdpm") return Mdpm();
+  std::fprintf(stderr, "diverlink-eval: give a command: mdpm (--help)\n");
+  return 2;
+}
