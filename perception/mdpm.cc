@@ -106,20 +106,29 @@ PathSearch::PathSearch(const std::vector<cv::Point2f>& centres, int pool_size,
   }
   const float d0 =
       spacing == std::numeric_limits<float>::max() ? 1.0f : 0.5f * spacing;
-  // Incoming transitions per window: (source, log P(target | source)),
-  // normalised over each source's kept targets.
-  incoming_.assign(m_, {});
+  // Incoming transitions per window: (source, log P(target | source)).
+  // Every source is normalised by the same constant, the largest sum of
+  // 1 / distance over any window's kept targets (an interior window's):
+  // near the image's edges the missing neighbours' share leaves the frame.
+  // Normalising each source over only the targets it has would make edge
+  // and corner windows keep their paths up to twice as likely as interior
+  // ones, which pulls trajectories to the borders.
+  std::vector<std::vector<std::pair<int, float>>> out(m_);
+  float z = 0;
   for (int a = 0; a < m_; ++a) {
-    std::vector<std::pair<int, float>> out;
-    float z = 0;
+    float sum = 0;
     for (int b = 0; b < m_; ++b) {
       const float d = static_cast<float>(cv::norm(centres[a] - centres[b]));
       if (neighbourhood_px > 0 && d > neighbourhood_px + 1e-3f) continue;
       const float w = 1.0f / std::max(d, d0);
-      out.emplace_back(b, w);
-      z += w;
+      out[a].emplace_back(b, w);
+      sum += w;
     }
-    for (const auto& [b, w] : out) {
+    z = std::max(z, sum);
+  }
+  incoming_.assign(m_, {});
+  for (int a = 0; a < m_; ++a) {
+    for (const auto& [b, w] : out[a]) {
       incoming_[b].push_back({a, std::log(w / z)});
       max_log_transition_ = std::max(max_log_transition_, std::log(w / z));
     }
@@ -258,10 +267,14 @@ std::vector<ScoredPath> BestPaths(
 
 std::vector<int> BandBins(int slide_frames, double fps, float low_hz,
                           float high_hz) {
+  // A bin on the band's edge stays in it although the frame rate, measured
+  // from rounded timestamps, is a hair off: the tolerance is a hundredth of
+  // the bin spacing.
+  const double tolerance = 0.01 * fps / slide_frames;
   std::vector<int> bins;
   for (int k = 1; k <= slide_frames / 2; ++k) {
     const double f = k * fps / slide_frames;
-    if (f >= low_hz - 1e-9 && f <= high_hz + 1e-9) bins.push_back(k);
+    if (f >= low_hz - tolerance && f <= high_hz + tolerance) bins.push_back(k);
   }
   return bins;
 }

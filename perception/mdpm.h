@@ -110,15 +110,17 @@ struct ScoredPath {
 // The p most likely window sequences given per-frame evidence
 // (`evidence[t][w]`, probabilities) and window centres, under MDPM's
 // transition model, sorted best first (equal scores in no set order).
-// Transitions longer than `neighbourhood_px` are cut (0: none), and each
-// window's remaining ones normalised. Exposed for tests against brute force.
+// Transitions longer than `neighbourhood_px` are cut (0: none); all are
+// normalised by one constant, the largest sum of 1 / distance over any
+// window's targets, so that windows at the image's edges are not favoured.
+// Exposed for tests against brute force.
 std::vector<ScoredPath> BestPaths(
     const std::vector<std::vector<float>>& evidence,
     const std::vector<cv::Point2f>& centres, int pool_size,
     float neighbourhood_px);
 
 // The DFT bins k (1 <= k <= T/2) whose frequency k * fps / T lies in
-// [low_hz, high_hz].
+// [low_hz, high_hz], give or take a hundredth of the bin spacing.
 std::vector<int> BandBins(int slide_frames, double fps, float low_hz,
                           float high_hz);
 

@@ -33,16 +33,21 @@ float SequenceLogProb(const std::vector<int>& seq,
       if (d > 0) spacing = std::min(spacing, d);
     }
   }
+  // One normaliser for every source: the largest sum over kept targets.
+  auto weight = [&](int a, int c) {
+    const float d = static_cast<float>(cv::norm(centres[a] - centres[c]));
+    if (radius > 0 && d > radius + 1e-3f) return -1.0f;
+    return 1.0f / std::max(d, 0.5f * spacing);
+  };
+  float z = 0;
+  for (int a = 0; a < m; ++a) {
+    float sum = 0;
+    for (int c = 0; c < m; ++c) sum += std::max(0.0f, weight(a, c));
+    z = std::max(z, sum);
+  }
   auto trans = [&](int a, int b) {
-    float z = 0, w_ab = -1;
-    for (int c = 0; c < m; ++c) {
-      const float d = static_cast<float>(cv::norm(centres[a] - centres[c]));
-      if (radius > 0 && d > radius + 1e-3f) continue;
-      const float w = 1.0f / std::max(d, 0.5f * spacing);
-      z += w;
-      if (c == b) w_ab = w;
-    }
-    return w_ab < 0 ? -INFINITY : std::log(w_ab / z);
+    const float w = weight(a, b);
+    return w < 0 ? -INFINITY : std::log(w / z);
   };
   float lp = std::log(evidence[0][seq[0]]);
   for (size_t t = 1; t < seq.size(); ++t) {
@@ -137,6 +142,22 @@ TEST(MdpmTest, HintsSpeedTheSearchButNeverChangeIt) {
       EXPECT_NEAR(plain[i].log_prob, hinted[i].log_prob, 1e-4) << trial;
     }
   }
+}
+
+TEST(MdpmTest, CornerWindowsAreNotFavouredOverInteriorOnes) {
+  // A 5x5 grid with the same evidence everywhere: staying put must be as
+  // likely in a corner as in the middle.
+  std::vector<cv::Point2f> centres;
+  for (int y = 0; y < 5; ++y) {
+    for (int x = 0; x < 5; ++x)
+      centres.emplace_back(30.0f * x + 15, 30.0f * y + 15);
+  }
+  const std::vector<std::vector<float>> evidence(6,
+                                                 std::vector<float>(25, 0.5f));
+  PathSearch search(centres, 1, 95);
+  const float corner = search.Score(std::vector<int>(6, 0), evidence);
+  const float middle = search.Score(std::vector<int>(6, 12), evidence);
+  EXPECT_NEAR(corner, middle, 1e-4);
 }
 
 TEST(MdpmTest, WindowToItselfIsAFiniteTransition) {
