@@ -152,6 +152,24 @@ class ServerTest : public ::testing::Test {
     return texts;
   }
 
+  // A watch of session `id` whose first message (the session) was read.
+  struct Watch {
+    std::unique_ptr<grpc::ClientContext> context;
+    std::unique_ptr<grpc::ClientReader<v1::WatchSessionResponse>> reader;
+    v1::WatchSessionResponse first;
+  };
+  Watch StartWatch(const std::string& id) {
+    Watch w;
+    w.context = std::make_unique<grpc::ClientContext>();
+    w.context->set_deadline(
+        absl::ToChronoTime(absl::Now() + absl::Seconds(60)));
+    v1::WatchSessionRequest req;
+    req.set_name("sessions/" + id);
+    w.reader = stub_->WatchSession(w.context.get(), req);
+    EXPECT_TRUE(w.reader->Read(&w.first)) << "watch of " << id;
+    return w;
+  }
+
   grpc::Status GetSession(const std::string& id, v1::Session* out) {
     grpc::ClientContext ctx;
     ctx.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(10)));
@@ -509,13 +527,9 @@ TEST_F(ServerTest, MenuGrammarAndCustomGrammarTextWork) {
 TEST_F(ServerTest, WatchMirrorsTheSessionsResults) {
   auto stream = Open("watched", 3);
   ASSERT_NE(stream, nullptr);
-  grpc::ClientContext watch_ctx;
-  watch_ctx.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(30)));
-  v1::WatchSessionRequest req;
-  req.set_name("sessions/watched");
-  auto watch = stub_->WatchSession(&watch_ctx, req);
-  v1::WatchSessionResponse first;
-  ASSERT_TRUE(watch->Read(&first));
+  Watch watching = StartWatch("watched");
+  auto& watch = watching.reader;
+  const v1::WatchSessionResponse& first = watching.first;
   ASSERT_TRUE(first.has_session());
   EXPECT_EQ(first.session().watcher_count(), 1u);
 
@@ -552,13 +566,8 @@ TEST_F(ServerTest, WatchMirrorsTheSessionsResults) {
 TEST_F(ServerTest, SlowWatcherLosesResultsAndIsToldButNeverSlowsTheRobot) {
   auto stream = Open("slow-watch", 3);
   ASSERT_NE(stream, nullptr);
-  grpc::ClientContext watch_ctx;
-  watch_ctx.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(60)));
-  v1::WatchSessionRequest req;
-  req.set_name("sessions/slow-watch");
-  auto watch = stub_->WatchSession(&watch_ctx, req);
-  v1::WatchSessionResponse first;
-  ASSERT_TRUE(watch->Read(&first));
+  Watch watching = StartWatch("slow-watch");
+  auto& watch = watching.reader;
 
   // The watcher reads nothing while the robot streams, so its transport
   // window and then its queue of 4 fill up.
@@ -582,7 +591,7 @@ TEST_F(ServerTest, SlowWatcherLosesResultsAndIsToldButNeverSlowsTheRobot) {
   EXPECT_EQ(received + dropped, static_cast<uint64_t>(kFrames));
   EXPECT_GT(dropped, 0u);
   EXPECT_EQ(last_sequence, maker.next_sequence() - 1);
-  watch_ctx.TryCancel();
+  watching.context->TryCancel();
 }
 
 TEST_F(ServerTest, ConsoleRpcsListGetUpdateResetAndClose) {
