@@ -113,6 +113,12 @@ grpc::Status DiverLinkService::AnalyzeImage(
     v1::AnalyzeImageResponse* response) {
   // One frame through a throwaway session: the same checks and pipelines as
   // a stream, with no state kept.
+  if (request->pipelines().diver_detector() == v1::DIVER_DETECTOR_MDPM) {
+    // It would silently find nothing: MDPM needs T frames of a sequence.
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "pipelines.diver_detector: MDPM needs a sequence of "
+                        "frames; stream them with StreamSession");
+  }
   v1::OpenSession open;
   *open.mutable_pipelines() = request->pipelines();
   auto session =

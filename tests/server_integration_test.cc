@@ -678,6 +678,13 @@ TEST_F(ServerTest, AnalyzeImageDecodesOneImage) {
   req.mutable_image()->set_data("garbage");
   grpc::Status s = stub_->AnalyzeImage(&bad_ctx, req, &resp);
   EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+
+  grpc::ClientContext mdpm_ctx;
+  req.mutable_image()->set_data(Png(64, 48));
+  req.mutable_pipelines()->set_diver_detector(v1::DIVER_DETECTOR_MDPM);
+  s = stub_->AnalyzeImage(&mdpm_ctx, req, &resp);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("sequence"));
 }
 
 TEST_F(ServerTest, MdpmSessionGetsDiverBoxesOfASyntheticSwimmer) {
