@@ -23,3 +23,8 @@ target_link_libraries(sim_bench PRIVATE diverlink_sim benchmark::benchmark diver
 add_executable(mdpm_bench mdpm_bench.cc)
 target_link_libraries(mdpm_bench PRIVATE diverlink_perception diverlink_sim benchmark::benchmark
                       diverlink_warnings)
+
+# The Kalman box tracker, 1-3 detections per frame.
+add_executable(box_tracker_bench box_tracker_bench.cc)
+target_link_libraries(box_tracker_bench PRIVATE diverlink_perception benchmark::benchmark
+                      diverlink_warnings)

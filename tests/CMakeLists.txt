@@ -47,3 +47,6 @@ diverlink_test(sim_texture_test sim_texture_test.cc diverlink_sim)
 
 # The MDPM diver tracker.
 diverlink_test(mdpm_test mdpm_test.cc diverlink_perception)
+
+# The Kalman box tracker.
+diverlink_test(box_tracker_test box_tracker_test.cc diverlink_perception)
