@@ -55,8 +55,9 @@ absl::StatusOr<Split> SplitFromName(absl::string_view name) {
 absl::StatusOr<EpisodeKind> EpisodeKindFromName(absl::string_view name) {
   if (name == "swimmer") return EpisodeKind::kSwimmer;
   if (name == "signer") return EpisodeKind::kSigner;
+  if (name == "empty") return EpisodeKind::kEmpty;
   return absl::InvalidArgumentError(absl::StrCat(
-      "unknown episode kind \"", name, "\" (known: swimmer, signer)"));
+      "unknown episode kind \"", name, "\" (known: swimmer, signer, empty)"));
 }
 
 absl::StatusOr<Scenario> EpisodeScenario(EpisodeKind kind, Split split,
@@ -75,7 +76,7 @@ absl::StatusOr<Scenario> EpisodeScenario(EpisodeKind kind, Split split,
   Scenario s;
   s.set_seed(seed);
   s.set_frames(frames);
-  s.set_fps(kind == EpisodeKind::kSwimmer ? uniform(8, 30) : uniform(10, 15));
+  s.set_fps(kind == EpisodeKind::kSigner ? uniform(10, 15) : uniform(8, 30));
   s.set_width(width);
   s.set_height(height);
   const float pick = uniform(0, 1);
@@ -83,8 +84,9 @@ absl::StatusOr<Scenario> EpisodeScenario(EpisodeKind kind, Split split,
   CameraSpec* cam = s.mutable_camera();
   cam->set_horizontal_fov_deg(uniform(60, 90));
 
-  if (kind == EpisodeKind::kSwimmer) {
-    s.set_name(absl::StrCat("swimmer-", seed));
+  if (kind != EpisodeKind::kSigner) {
+    const bool swimmer = kind == EpisodeKind::kSwimmer;
+    s.set_name(absl::StrCat(swimmer ? "swimmer-" : "empty-", seed));
     // Looking forward, up (a robot below the diver, as in the pool footage)
     // or down.
     const float look = uniform(0, 1);
@@ -93,22 +95,25 @@ absl::StatusOr<Scenario> EpisodeScenario(EpisodeKind kind, Split split,
                                      : uniform(-40, -15));
     cam->set_roll_deg(uniform(-8, 8));
     SetVec(cam->mutable_position(), 0, 0, -uniform(1.0f, 2.5f));
-    Swimmer* sw = s.add_swimmer();
-    const float ahead = uniform(1.5f, 7.0f);
-    const float pitch = cam->pitch_deg() * static_cast<float>(M_PI) / 180.0f;
-    SetVec(
-        sw->mutable_start(), uniform(-1.0f, 1.0f), ahead,
-        cam->position().z() + ahead * std::tan(pitch) + uniform(-0.4f, 0.4f));
-    sw->set_heading_deg(uniform(0, 1) < 0.6f ? uniform(-25, 25)
-                                             : uniform(-180, 180));
-    sw->set_speed_mps(uniform(0.2f, 0.7f));
-    sw->set_path(
-        static_cast<Path>(std::uniform_int_distribution<int>(0, 3)(rng)));
-    sw->set_kick_hz(
-        std::uniform_int_distribution<int>(0, 7)(rng) == 0
-            ? (uniform(0, 1) < 0.5f ? uniform(0.2f, 0.7f) : uniform(2.6f, 4.0f))
-            : uniform(1.0f, 2.0f));
-    if (uniform(0, 1) < 0.25f) {
+    if (swimmer) {
+      Swimmer* sw = s.add_swimmer();
+      const float ahead = uniform(1.5f, 7.0f);
+      const float pitch = cam->pitch_deg() * static_cast<float>(M_PI) / 180.0f;
+      SetVec(
+          sw->mutable_start(), uniform(-1.0f, 1.0f), ahead,
+          cam->position().z() + ahead * std::tan(pitch) + uniform(-0.4f, 0.4f));
+      sw->set_heading_deg(uniform(0, 1) < 0.6f ? uniform(-25, 25)
+                                               : uniform(-180, 180));
+      sw->set_speed_mps(uniform(0.2f, 0.7f));
+      sw->set_path(
+          static_cast<Path>(std::uniform_int_distribution<int>(0, 3)(rng)));
+      sw->set_kick_hz(std::uniform_int_distribution<int>(0, 7)(rng) == 0
+                          ? (uniform(0, 1) < 0.5f ? uniform(0.2f, 0.7f)
+                                                  : uniform(2.6f, 4.0f))
+                          : uniform(1.0f, 2.0f));
+    }
+    // Diver-free scenes show more robots: the detector's other class.
+    if (uniform(0, 1) < (swimmer ? 0.25f : 0.6f)) {
       RobotSpec* r = s.add_robot();
       SetVec(r->mutable_start(), uniform(-2, 2), uniform(2, 6),
              cam->position().z() + uniform(-1, 1));

@@ -34,6 +34,8 @@ enum class EpisodeKind {
   kSwimmer,  // A diver swimming, kicking at 1-2 Hz (1 in 8: outside the
              // band, as an MDPM negative), with distractors.
   kSigner,   // A diver facing the camera signing an instruction.
+  kEmpty,    // The swimmer's scene without a diver: water, robots, fish and
+             // flickers (negatives for detectors).
 };
 
 absl::StatusOr<EpisodeKind> EpisodeKindFromName(absl::string_view name);

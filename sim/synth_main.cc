@@ -4,9 +4,9 @@
 //
 //   diverlink-synth render --scenario=FILE --out=DIR [--seed=N] [--frames=N]
 //                   [--video=FILE.avi]
-//   diverlink-synth dataset --kind=swimmer|signer --split=train|val|test
+//   diverlink-synth dataset --kind=swimmer|signer|empty --split=train|val|test
 //                   --episodes=N --frames=N --out=DIR [--first_episode=K]
-//   diverlink-synth contact-sheet --kind=swimmer|signer --split=train
+//   diverlink-synth contact-sheet --kind=swimmer|signer|empty --split=train
 //                   --out=FILE.png [--episodes=12]
 //   diverlink-synth realism [--real_dir=../shared/data/real] [--episodes=20]
 //
@@ -42,7 +42,7 @@ ABSL_FLAG(int64_t, seed, -1, "render: replace the scenario's seed.");
 ABSL_FLAG(int, frames, 0,
           "Frames per episode (render: replace the scenario's).");
 ABSL_FLAG(std::string, kind, "swimmer",
-          "dataset, contact-sheet: swimmer or signer.");
+          "dataset, contact-sheet: swimmer, signer or empty.");
 ABSL_FLAG(std::string, split, "train",
           "dataset, contact-sheet: train, val or test.");
 ABSL_FLAG(int, episodes, 12, "dataset, contact-sheet: number of episodes.");
