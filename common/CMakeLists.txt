@@ -1,7 +1,7 @@
-#SPDX - License - Identifier : Apache - 2.0
-#Small pieces every module shares : protobuf text - format files.
+# SPDX-License-Identifier: Apache-2.0
+# Small pieces every module shares: protobuf text-format files.
 add_library(diverlink_common STATIC textproto.cc)
-    target_include_directories(diverlink_common PUBLIC ${PROJECT_SOURCE_DIR})
-        target_link_libraries(
-            diverlink_common PUBLIC protobuf::libprotobuf absl::status
-                absl::strings PRIVATE diverlink_warnings)
+target_include_directories(diverlink_common PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(diverlink_common
+  PUBLIC protobuf::libprotobuf absl::status absl::strings
+  PRIVATE diverlink_warnings)

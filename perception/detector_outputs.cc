@@ -1,0 +1,228 @@
+// SPDX-License-Identifier: Apache-2.0
+
+#include "perception/detector_outputs.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+
+namespace diverlink::perception {
+namespace {
+
+float Sigmoid(float x) { return 1.0f / (1.0f + std::exp(-x)); }
+
+// The blob's shape as "[1, 3, 16, 20]" for error messages.
+std::string ShapeOf(const cv::Mat& m) {
+  std::string s = "[";
+  for (int i = 0; i < m.dims; ++i)
+    absl::StrAppend(&s, i ? ", " : "", m.size[i]);
+  return s + "]";
+}
+
+absl::Status CheckOutputCount(const std::vector<cv::Mat>& outputs, size_t n,
+                              const char* layout) {
+  if (outputs.size() != n) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        layout, " needs ", n, " outputs, the network gave ", outputs.size()));
+  }
+  for (const cv::Mat& m : outputs) {
+    if (m.type() != CV_32F) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(layout, ": outputs must be float32"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+// A box in input pixels, scaled to the image and clipped to it; nullopt
+// when nothing of it is inside.
+std::optional<cv::Rect2f> ToImage(float x0, float y0, float x1, float y1,
+                                  const OutputDecoding& d) {
+  const float sx = static_cast<float>(d.image.width) / d.input.width;
+  const float sy = static_cast<float>(d.image.height) / d.input.height;
+  x0 = std::clamp(x0 * sx, 0.0f, static_cast<float>(d.image.width));
+  x1 = std::clamp(x1 * sx, 0.0f, static_cast<float>(d.image.width));
+  y0 = std::clamp(y0 * sy, 0.0f, static_cast<float>(d.image.height));
+  y1 = std::clamp(y1 * sy, 0.0f, static_cast<float>(d.image.height));
+  if (x1 <= x0 || y1 <= y0) return std::nullopt;
+  return cv::Rect2f(x0, y0, x1 - x0, y1 - y0);
+}
+
+}  // namespace
+
+float Iou(const cv::Rect2f& a, const cv::Rect2f& b) {
+  const float inter = (a & b).area();
+  const float uni = a.area() + b.area() - inter;
+  return uni > 0 ? inter / uni : 0.0f;
+}
+
+std::vector<Detection> SuppressOverlaps(std::vector<Detection> detections,
+                                        float nms_iou) {
+  std::sort(detections.begin(), detections.end(),
+            [](const Detection& a, const Detection& b) {
+              return a.confidence > b.confidence;
+            });
+  std::vector<Detection> kept;
+  for (const Detection& d : detections) {
+    const bool overlaps =
+        std::any_of(kept.begin(), kept.end(), [&](const Detection& k) {
+          return k.object_class == d.object_class &&
+                 (nms_iou <= 0 || Iou(k.box, d.box) > nms_iou);
+        });
+    if (!overlaps) kept.push_back(d);
+  }
+  return kept;
+}
+
+absl::StatusOr<std::vector<Detection>> DecodeClassifyRegress(
+    const std::vector<cv::Mat>& outputs, const OutputDecoding& decoding) {
+  if (absl::Status s = CheckOutputCount(outputs, 2, "CLASSIFY_REGRESS");
+      !s.ok())
+    return s;
+  const int n = static_cast<int>(decoding.classes.size());
+  if (outputs[0].total() != static_cast<size_t>(n) ||
+      outputs[1].total() != static_cast<size_t>(4 * n)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("CLASSIFY_REGRESS with ", n, " classes wants outputs [1, ",
+                     n, "] and [1, ", 4 * n, "], the network gave ",
+                     ShapeOf(outputs[0]), " and ", ShapeOf(outputs[1])));
+  }
+  const float* logits = outputs[0].ptr<float>();
+  const float* boxes = outputs[1].ptr<float>();
+  // Soft-max over all classes, background included.
+  const float top = *std::max_element(logits, logits + n);
+  float sum = 0;
+  for (int k = 0; k < n; ++k) sum += std::exp(logits[k] - top);
+  const int best =
+      static_cast<int>(std::max_element(logits, logits + n) - logits);
+  const float confidence = 1.0f / sum;  // exp(top - top) / sum.
+  std::vector<Detection> found;
+  if (!decoding.classes[best] || confidence < decoding.score_threshold)
+    return found;
+  const float* b = boxes + 4 * best;
+  const float w = static_cast<float>(decoding.input.width);
+  const float h = static_cast<float>(decoding.input.height);
+  if (std::optional<cv::Rect2f> box =
+          ToImage(b[0] * w, b[1] * h, b[2] * w, b[3] * h, decoding)) {
+    found.push_back({*box, *decoding.classes[best], confidence});
+  }
+  return found;
+}
+
+absl::StatusOr<std::vector<Detection>> DecodeCenterGrid(
+    const std::vector<cv::Mat>& outputs, const OutputDecoding& decoding) {
+  if (absl::Status s = CheckOutputCount(outputs, 2, "CENTER_GRID"); !s.ok())
+    return s;
+  const cv::Mat& centres = outputs[0];
+  const cv::Mat& boxes = outputs[1];
+  const int n = static_cast<int>(decoding.classes.size());
+  if (centres.dims != 4 || boxes.dims != 4 || centres.size[0] != 1 ||
+      centres.size[1] != n || boxes.size[1] != 4 ||
+      boxes.size[2] != centres.size[2] || boxes.size[3] != centres.size[3]) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("CENTER_GRID with ", n, " classes wants outputs [1, ", n,
+                     ", H, W] and [1, 4, H, W], the network gave ",
+                     ShapeOf(centres), " and ", ShapeOf(boxes)));
+  }
+  const int gh = centres.size[2], gw = centres.size[3];
+  const float stride_x = static_cast<float>(decoding.input.width) / gw;
+  const float stride_y = static_cast<float>(decoding.input.height) / gh;
+  // Thresholding the logit avoids a sigmoid per cell.
+  const float t = decoding.score_threshold;
+  const float logit_threshold = t <= 0   ? -INFINITY
+                                : t >= 1 ? INFINITY
+                                         : std::log(t / (1 - t));
+  const float* box = boxes.ptr<float>();
+  const int plane = gh * gw;
+  std::vector<Detection> found;
+  for (int k = 0; k < n; ++k) {
+    if (!decoding.classes[k]) continue;
+    const float* c = centres.ptr<float>() + k * plane;
+    for (int row = 0; row < gh; ++row) {
+      for (int col = 0; col < gw; ++col) {
+        const float v = c[row * gw + col];
+        if (v < logit_threshold) continue;
+        bool peak = true;
+        for (int dr = -1; dr <= 1 && peak; ++dr) {
+          for (int dc = -1; dc <= 1; ++dc) {
+            const int r = row + dr, q = col + dc;
+            if ((dr || dc) && r >= 0 && r < gh && q >= 0 && q < gw &&
+                c[r * gw + q] > v) {
+              peak = false;
+              break;
+            }
+          }
+        }
+        if (!peak) continue;
+        const int i = row * gw + col;
+        const float cx = (col + Sigmoid(box[i])) * stride_x;
+        const float cy = (row + Sigmoid(box[plane + i])) * stride_y;
+        const float w = std::exp(std::min(box[2 * plane + i], 20.0f));
+        const float h = std::exp(std::min(box[3 * plane + i], 20.0f));
+        if (std::optional<cv::Rect2f> r = ToImage(
+                cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2, decoding)) {
+          found.push_back({*r, *decoding.classes[k], Sigmoid(v)});
+        }
+      }
+    }
+  }
+  return SuppressOverlaps(std::move(found), decoding.nms_iou);
+}
+
+absl::StatusOr<std::vector<Detection>> DecodeSsd(
+    const std::vector<cv::Mat>& outputs, const OutputDecoding& decoding) {
+  if (absl::Status s = CheckOutputCount(outputs, 2, "SSD"); !s.ok()) return s;
+  const cv::Mat& boxes = outputs[0];
+  const cv::Mat& scores = outputs[1];
+  const int n = static_cast<int>(decoding.classes.size());
+  if (boxes.dims != 3 || scores.dims != 3 || boxes.size[2] != 4 ||
+      scores.size[2] != n || boxes.size[1] != scores.size[1]) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "SSD with ", n, " classes wants outputs [1, N, 4] and [1, N, ", n,
+        "], the network gave ", ShapeOf(boxes), " and ", ShapeOf(scores)));
+  }
+  const float w = static_cast<float>(decoding.input.width);
+  const float h = static_cast<float>(decoding.input.height);
+  std::vector<Detection> found;
+  for (int i = 0; i < boxes.size[1]; ++i) {
+    const float* b = boxes.ptr<float>() + 4 * i;
+    const float* p = scores.ptr<float>() + n * i;
+    for (int k = 0; k < n; ++k) {
+      if (!decoding.classes[k] || p[k] < decoding.score_threshold) continue;
+      if (std::optional<cv::Rect2f> r =
+              ToImage(b[0] * w, b[1] * h, b[2] * w, b[3] * h, decoding)) {
+        found.push_back({*r, *decoding.classes[k], p[k]});
+      }
+    }
+  }
+  return SuppressOverlaps(std::move(found), decoding.nms_iou);
+}
+
+absl::StatusOr<std::vector<Detection>> DecodeYolo(
+    const std::vector<cv::Mat>& outputs, const OutputDecoding& decoding) {
+  if (absl::Status s = CheckOutputCount(outputs, 1, "YOLO"); !s.ok()) return s;
+  const cv::Mat& rows = outputs[0];
+  const int n = static_cast<int>(decoding.classes.size());
+  if (rows.dims != 3 || rows.size[2] != 5 + n) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("YOLO with ", n, " classes wants output [1, N, ", 5 + n,
+                     "], the network gave ", ShapeOf(rows)));
+  }
+  std::vector<Detection> found;
+  for (int i = 0; i < rows.size[1]; ++i) {
+    const float* r = rows.ptr<float>() + (5 + n) * i;
+    const float* p = r + 5;
+    const int k = static_cast<int>(std::max_element(p, p + n) - p);
+    const float score = r[4] * p[k];
+    if (!decoding.classes[k] || score < decoding.score_threshold) continue;
+    if (std::optional<cv::Rect2f> box =
+            ToImage(r[0] - r[2] / 2, r[1] - r[3] / 2, r[0] + r[2] / 2,
+                    r[1] + r[3] / 2, decoding)) {
+      found.push_back({*box, *decoding.classes[k], score});
+    }
+  }
+  return SuppressOverlaps(std::move(found), decoding.nms_iou);
+}
+
+}  // namespace diverlink::perception

@@ -1,0 +1,76 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// Object detectors run through OpenCV's DNN module from an ONNX file and a
+// description of how to feed and read it (detector_model.proto): the
+// shipped diver detectors (models/diver-compact, the paper's architecture)
+// and a lab's own SSD- or YOLO-style model alike.
+//
+// A DetectorModel is loaded and checked once and shared (immutable); each
+// OnnxDetector owns its own cv::dnn::Net built from the model's bytes,
+// because a Net is not safe to run from two threads. The detector is
+// stateless across frames.
+
+#ifndef DIVERLINK_PERCEPTION_ONNX_DETECTOR_H_
+#define DIVERLINK_PERCEPTION_ONNX_DETECTOR_H_
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "opencv2/dnn.hpp"
+#include "perception/detector_model.pb.h"
+#include "perception/detector_outputs.h"
+#include "perception/diver_detector.h"
+
+namespace diverlink::perception {
+
+// A checked model description and the ONNX bytes it names.
+struct LoadedDetectorModel {
+  DetectorModel description;
+  std::string source;  // The description's path, for messages.
+  std::vector<uchar> onnx;
+};
+
+// Reads the description at `path` (protobuf text) and the ONNX file beside
+// it, checks every field and that OpenCV can build the network with the
+// named outputs. Errors name the file and the field.
+absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> LoadDetectorModel(
+    const std::string& path);
+
+// INVALID_ARGUMENT naming the first bad field of a description.
+absl::Status ValidateDetectorModel(const DetectorModel& model);
+
+class OnnxDetector : public DiverDetector {
+ public:
+  static absl::StatusOr<std::unique_ptr<OnnxDetector>> Create(
+      std::shared_ptr<const LoadedDetectorModel> model);
+
+  absl::StatusOr<std::vector<Detection>> Detect(const cv::Mat& bgr,
+                                                absl::Time time) override;
+  void Reset() override {}
+  bool needs_sequence() const override { return false; }
+
+  // The raw output tensors for `bgr` (for the equivalence test with the
+  // training framework and for tools).
+  absl::StatusOr<std::vector<cv::Mat>> Forward(const cv::Mat& bgr);
+
+  const LoadedDetectorModel& model() const { return *model_; }
+
+ private:
+  OnnxDetector(std::shared_ptr<const LoadedDetectorModel> model,
+               cv::dnn::Net net);
+
+  std::shared_ptr<const LoadedDetectorModel> model_;
+  cv::dnn::Net net_;
+  std::vector<std::string> output_names_;
+  OutputDecoding decoding_;
+  cv::Scalar mean_, scale_;
+  // Reused buffers: a frame costs no allocation once sizes settle.
+  cv::Mat resized_, converted_, blob_;
+  std::vector<cv::Mat> outputs_;
+};
+
+}  // namespace diverlink::perception
+
+#endif  // DIVERLINK_PERCEPTION_ONNX_DETECTOR_H_
