@@ -35,25 +35,31 @@ bool CentreInside(const cv::Rect& box, const cv::Rect& label) {
          cy < label.y + label.height;
 }
 
+bool Matches(const cv::Rect& box, const cv::Rect& label,
+             const MatchRule& rule) {
+  return Iou(box, label) >= rule.min_iou ||
+         (rule.centre_inside_counts && CentreInside(box, label));
+}
+
 bool MdpmMatches(const cv::Rect& box, const cv::Rect& label, double min_iou) {
-  return Iou(box, label) >= min_iou || CentreInside(box, label);
+  return Matches(box, label, MatchRule{min_iou, true});
 }
 
 Outcome Classify(const std::optional<cv::Rect>& detection,
-                 const std::optional<cv::Rect>& label, double min_iou) {
+                 const std::optional<cv::Rect>& label, const MatchRule& rule) {
   const bool detected = HasBox(detection);
   if (!HasBox(label)) {
     return detected ? Outcome::kFalseAlarm : Outcome::kTrueNegative;
   }
   if (!detected) return Outcome::kMissed;
-  return MdpmMatches(*detection, *label, min_iou) ? Outcome::kPositive
-                                                  : Outcome::kWrong;
+  return Matches(*detection, *label, rule) ? Outcome::kPositive
+                                           : Outcome::kWrong;
 }
 
 Outcome DetectionCounts::Add(const std::optional<cv::Rect>& detection,
                              const std::optional<cv::Rect>& label,
-                             double min_iou) {
-  const Outcome o = Classify(detection, label, min_iou);
+                             const MatchRule& rule) {
+  const Outcome o = Classify(detection, label, rule);
   switch (o) {
     case Outcome::kPositive: {
       const double iou = Iou(*detection, *label);

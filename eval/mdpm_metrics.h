@@ -1,9 +1,10 @@
 // SPDX-License-Identifier: Apache-2.0
 //
-// Per-frame counting of diver detections (../shared/spec/metrics.md), with
-// the rule for MDPM, whose box covers the flippers rather than the whole
-// body: a detection is positive when its box overlaps the labelled diver box
-// with IoU >= 0.2 or has its centre inside it.
+// Per-frame counting of diver detections (../shared/spec/metrics.md): a
+// box detector's report is positive at IoU >= 0.5 with the labelled diver
+// box (kBoxRule); MDPM's, whose box covers the flippers rather than the
+// whole body, at IoU >= 0.2 or with its centre inside the label
+// (kMdpmRule).
 //
 // Plain value types; no state beyond the counts. Not synchronised.
 
@@ -32,6 +33,15 @@ inline constexpr double kMdpmMinIou = 0.2;
 bool MdpmMatches(const cv::Rect& box, const cv::Rect& label,
                  double min_iou = kMdpmMinIou);
 
+// What a reported box must do to count as positive.
+struct MatchRule {
+  double min_iou;
+  bool centre_inside_counts;
+};
+inline constexpr MatchRule kMdpmRule{kMdpmMinIou, true};
+inline constexpr MatchRule kBoxRule{0.5, false};
+bool Matches(const cv::Rect& box, const cv::Rect& label, const MatchRule& rule);
+
 enum class Outcome {
   kPositive,      // Diver labelled; a box reported that passes the rule.
   kMissed,        // Diver labelled; nothing reported.
@@ -44,7 +54,7 @@ enum class Outcome {
 // frame), `detection` the reported box (nullopt: none).
 Outcome Classify(const std::optional<cv::Rect>& detection,
                  const std::optional<cv::Rect>& label,
-                 double min_iou = kMdpmMinIou);
+                 const MatchRule& rule = kMdpmRule);
 
 // Counts over frames. positive + missed + wrong = labelled frames.
 struct DetectionCounts {
@@ -59,7 +69,7 @@ struct DetectionCounts {
   // Classifies one frame and counts it; returns its outcome.
   Outcome Add(const std::optional<cv::Rect>& detection,
               const std::optional<cv::Rect>& label,
-              double min_iou = kMdpmMinIou);
+              const MatchRule& rule = kMdpmRule);
   DetectionCounts& operator+=(const DetectionCounts& other);
 
   int64_t labelled() const { return positive + missed + wrong; }

@@ -81,6 +81,20 @@ TEST(MdpmMatchesTest, NeitherRuleIsWrong) {
   EXPECT_FALSE(MdpmMatches(cv::Rect(300, 300, 30, 30), label));
 }
 
+TEST(BoxRuleTest, NeedsIouOfHalfAndIgnoresTheCentre) {
+  const cv::Rect label(0, 0, 100, 100);
+  // The MDPM rule's fin window (centre inside, IoU 0.09) is wrong for a box
+  // detector; IoU 0.5 exactly (100 x 100 against 100 x 50 inside it) is
+  // positive.
+  EXPECT_EQ(Classify(cv::Rect(35, 35, 30, 30), label, kBoxRule),
+            Outcome::kWrong);
+  EXPECT_EQ(Classify(cv::Rect(35, 35, 30, 30), label), Outcome::kPositive);
+  EXPECT_EQ(Classify(cv::Rect(0, 0, 100, 50), label, kBoxRule),
+            Outcome::kPositive);
+  EXPECT_EQ(Classify(cv::Rect(0, 0, 100, 49), label, kBoxRule),
+            Outcome::kWrong);
+}
+
 TEST(ClassifyTest, AllFiveOutcomes) {
   const cv::Rect diver(100, 100, 100, 200);
   EXPECT_EQ(Classify(cv::Rect(130, 250, 30, 30), diver), Outcome::kPositive);

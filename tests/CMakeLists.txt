@@ -1,13 +1,19 @@
 # SPDX-License-Identifier: Apache-2.0
-# diverlink_test(<name> <source> <libraries>...): a GoogleTest binary whose
-# tests CTest lists one by one.
+# diverlink_test(<name> <source> <libraries>... [REQUIRES_FIXTURE <fixture>]):
+# a GoogleTest binary whose tests CTest lists one by one (and runs after the
+# fixture's setup test, when one is named).
 function(diverlink_test name source)
+  cmake_parse_arguments(ARG "" "REQUIRES_FIXTURE" "" ${ARGN})
   add_executable(${name} ${source})
-  target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest_main GTest::gmock diverlink_warnings)
+  target_link_libraries(${name} PRIVATE ${ARG_UNPARSED_ARGUMENTS} GTest::gtest_main GTest::gmock diverlink_warnings)
   target_compile_definitions(${name} PRIVATE
     DIVERLINK_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     DIVERLINK_BINARY_DIR="${PROJECT_BINARY_DIR}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+  set(fixture)
+  if(ARG_REQUIRES_FIXTURE)
+    set(fixture FIXTURES_REQUIRED ${ARG_REQUIRES_FIXTURE})
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 ${fixture})
 endfunction()
 
 diverlink_test(grammar_test grammar_test.cc diverlink_fsm)
@@ -50,3 +56,13 @@ diverlink_test(mdpm_test mdpm_test.cc diverlink_perception)
 
 # The Kalman box tracker.
 diverlink_test(box_tracker_test box_tracker_test.cc diverlink_perception)
+
+# The ONNX detectors, and the training scripts' readers and smoke run
+# (Debian's python3-torch), whose exports onnx_detector_test compares with
+# PyTorch's outputs.
+add_test(NAME training_test
+         COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/training/tests/training_test.py
+                 --synth=$<TARGET_FILE:diverlink-synth>
+                 --export_dir=${PROJECT_BINARY_DIR}/training-smoke)
+set_tests_properties(training_test PROPERTIES TIMEOUT 300 FIXTURES_SETUP training_exports)
+diverlink_test(onnx_detector_test onnx_detector_test.cc diverlink_perception REQUIRES_FIXTURE training_exports)

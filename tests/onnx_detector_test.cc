@@ -1,0 +1,288 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// The ONNX detectors: model descriptions are checked field by field, every
+// output layout decodes hand-made tensors right, and exported networks give
+// PyTorch's outputs through cv::dnn (the shipped model, and the paper and
+// compact architectures exported by training_test's smoke run).
+
+#include "perception/onnx_detector.h"
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "opencv2/core.hpp"
+#include "opencv2/imgproc.hpp"
+
+namespace diverlink::perception {
+namespace {
+
+using ::testing::HasSubstr;
+
+const std::string kShippedModel =
+    std::string(DIVERLINK_SOURCE_DIR) + "/models/diver-compact/model.textproto";
+
+// The largest absolute difference between the network's outputs on the
+// reference image and PyTorch's, written by training/train_diver.py.
+double MaxDifferenceFromReference(const std::string& model_dir) {
+  absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> model =
+      LoadDetectorModel(model_dir + "/model.textproto");
+  EXPECT_TRUE(model.ok()) << model.status();
+  if (!model.ok()) return INFINITY;
+  absl::StatusOr<std::unique_ptr<OnnxDetector>> detector =
+      OnnxDetector::Create(*model);
+  EXPECT_TRUE(detector.ok()) << detector.status();
+  cv::FileStorage fs(model_dir + "/reference.yml", cv::FileStorage::READ);
+  EXPECT_TRUE(fs.isOpened());
+  cv::Mat rgb, bgr;
+  fs["image_rgb"] >> rgb;
+  // The reference image is already at the input size, so the detector's
+  // resize keeps it as it is.
+  EXPECT_EQ(rgb.cols, (*model)->description.input_width());
+  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+  absl::StatusOr<std::vector<cv::Mat>> outputs = (*detector)->Forward(bgr);
+  EXPECT_TRUE(outputs.ok()) << outputs.status();
+  const int n = static_cast<int>(fs["num_outputs"]);
+  EXPECT_EQ(outputs->size(), static_cast<size_t>(n));
+  double worst = 0;
+  for (int i = 0; i < n && i < static_cast<int>(outputs->size()); ++i) {
+    cv::Mat expected, shape;
+    fs["output" + std::to_string(i)] >> expected;
+    fs["shape" + std::to_string(i)] >> shape;
+    const cv::Mat& got = (*outputs)[i];
+    EXPECT_EQ(got.total(), expected.total()) << "output " << i;
+    for (int d = 0; d < shape.cols && d < got.dims; ++d)
+      EXPECT_EQ(got.size[d], shape.at<int>(0, d)) << "output " << i;
+    if (got.total() != expected.total()) return INFINITY;
+    worst =
+        std::max(worst, cv::norm(got.reshape(1, 1), expected, cv::NORM_INF));
+  }
+  return worst;
+}
+
+TEST(OnnxDetectorTest, ShippedModelMatchesPyTorch) {
+  EXPECT_LE(
+      MaxDifferenceFromReference(DIVERLINK_SOURCE_DIR "/models/diver-compact"),
+      1e-4);
+}
+
+// The smoke run's exports, one per architecture (training_test writes them
+// first: CTest orders the two by a fixture).
+class ExportedArchitectureTest : public ::testing::TestWithParam<const char*> {
+};
+
+TEST_P(ExportedArchitectureTest, MatchesPyTorch) {
+  const std::string dir =
+      std::string(DIVERLINK_BINARY_DIR) + "/training-smoke/" + GetParam();
+  if (!std::filesystem::exists(dir + "/model.textproto"))
+    GTEST_SKIP() << "no smoke-run export at " << dir;
+  EXPECT_LE(MaxDifferenceFromReference(dir), 1e-4);
+}
+
+INSTANTIATE_TEST_SUITE_P(Architectures, ExportedArchitectureTest,
+                         ::testing::Values("compact", "paper"));
+
+TEST(OnnxDetectorTest, ShippedModelFindsNothingInEmptyWaterAndIsStateless) {
+  absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> model =
+      LoadDetectorModel(kShippedModel);
+  ASSERT_TRUE(model.ok()) << model.status();
+  absl::StatusOr<std::unique_ptr<OnnxDetector>> detector =
+      OnnxDetector::Create(*model);
+  ASSERT_TRUE(detector.ok()) << detector.status();
+  EXPECT_FALSE((*detector)->needs_sequence());
+  const cv::Mat water(480, 640, CV_8UC3, cv::Scalar(140, 120, 40));
+  absl::StatusOr<std::vector<Detection>> found =
+      (*detector)->Detect(water, absl::Now());
+  ASSERT_TRUE(found.ok()) << found.status();
+  EXPECT_TRUE(found->empty());
+  const cv::Mat grey(480, 640, CV_8UC1, cv::Scalar(0));
+  EXPECT_EQ((*detector)->Detect(grey, absl::Now()).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+// A copy of the shipped description with one line replaced, in a temporary
+// folder beside a copy of the network.
+class DescriptionTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::filesystem::path(::testing::TempDir()) /
+           ("onnx-desc-" + std::to_string(::getpid()));
+    std::filesystem::create_directories(dir_);
+    std::filesystem::copy_file(
+        DIVERLINK_SOURCE_DIR "/models/diver-compact/model.onnx",
+        dir_ / "model.onnx", std::filesystem::copy_options::overwrite_existing);
+    std::ifstream in(kShippedModel);
+    shipped_.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+
+  absl::Status Load(const std::string& from, const std::string& to) {
+    std::string text = shipped_;
+    const size_t at = text.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    if (at != std::string::npos) text.replace(at, from.size(), to);
+    const std::string path = (dir_ / "model.textproto").string();
+    std::ofstream(path) << text;
+    return LoadDetectorModel(path).status();
+  }
+
+  std::filesystem::path dir_;
+  std::string shipped_;
+};
+
+TEST_F(DescriptionTest, CopyLoads) { EXPECT_TRUE(Load("", "").ok()); }
+
+TEST_F(DescriptionTest, BadFieldsAreNamed) {
+  struct Case {
+    const char* from;
+    const char* to;
+    const char* message;
+  };
+  for (const Case& c : {
+           Case{"input_width: 160", "input_width: 0", "input_width: must be"},
+           Case{"channel_order: CHANNEL_ORDER_RGB", "", "channel_order"},
+           Case{"mean: 0\n", "", "mean: needs 3 values, has 2"},
+           Case{"scale: 0.00392156863\n", "scale: -1\n",
+                "scale: values must be positive"},
+           Case{"class_names: \"diver\"\nclass_names: \"robot\"",
+                "class_names: \"fish\"\nclass_names: \"coral\"",
+                "none is \"diver\" or \"robot\""},
+           Case{"layout: OUTPUT_LAYOUT_CENTER_GRID", "", "layout: missing"},
+           Case{"output_names: \"boxes\"", "output_names: \"nope\"",
+                "the network has no output \"nope\""},
+           Case{"score_threshold:", "score_threshold: 2 #",
+                "score_threshold: must be in [0, 1]"},
+           Case{"input_height: 128", "input_height: banana", ":6:"},
+       }) {
+    absl::Status s = Load(c.from, c.to);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << c.from;
+    EXPECT_THAT(s.message(), HasSubstr(c.message)) << c.from;
+    EXPECT_THAT(s.message(), HasSubstr("model.textproto")) << c.from;
+  }
+}
+
+TEST_F(DescriptionTest, MissingOrBrokenNetworkIsNamed) {
+  absl::Status missing =
+      Load("onnx_file: \"model.onnx\"", "onnx_file: \"absent.onnx\"");
+  EXPECT_EQ(missing.code(), absl::StatusCode::kNotFound);
+  EXPECT_THAT(missing.message(), HasSubstr("absent.onnx"));
+
+  std::ofstream(dir_ / "model.onnx") << "not a network";
+  absl::Status broken = Load("", "");
+  EXPECT_EQ(broken.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(broken.message(), HasSubstr("OpenCV cannot read model.onnx"));
+}
+
+// --- Output layouts on hand-made tensors. -----------------------------------
+
+OutputDecoding Decoding(std::vector<std::optional<ObjectClass>> classes) {
+  OutputDecoding d;
+  d.input = cv::Size(100, 50);
+  d.image = cv::Size(200, 100);  // Boxes scale by 2.
+  d.classes = std::move(classes);
+  d.score_threshold = 0.5f;
+  d.nms_iou = 0.5f;
+  return d;
+}
+
+cv::Mat Blob(std::vector<int> shape, std::vector<float> values) {
+  cv::Mat m(static_cast<int>(shape.size()), shape.data(), CV_32F,
+            cv::Scalar(0));
+  std::copy(values.begin(), values.end(), m.ptr<float>());
+  return m;
+}
+
+TEST(DecodeTest, ClassifyRegressReportsTheBestNonBackgroundClass) {
+  const OutputDecoding d =
+      Decoding({ObjectClass::kDiver, ObjectClass::kRobot, std::nullopt});
+  const cv::Mat boxes =
+      Blob({1, 12}, {0.1f, 0.2f, 0.5f, 0.6f, 0, 0, 1, 1, 0, 0, 1, 1});
+  auto found = DecodeClassifyRegress({Blob({1, 3}, {3, 0, 0}), boxes}, d);
+  ASSERT_TRUE(found.ok()) << found.status();
+  ASSERT_EQ(found->size(), 1u);
+  EXPECT_EQ((*found)[0].object_class, ObjectClass::kDiver);
+  EXPECT_NEAR((*found)[0].box.x, 20, 1e-4);  // 0.1 x 100 input px x 2.
+  EXPECT_NEAR((*found)[0].box.height, 40, 1e-4);
+  EXPECT_NEAR((*found)[0].confidence, std::exp(3.0) / (std::exp(3.0) + 2),
+              1e-5);
+  // Background wins: nothing.
+  found = DecodeClassifyRegress({Blob({1, 3}, {0, 0, 3}), boxes}, d);
+  ASSERT_TRUE(found.ok());
+  EXPECT_TRUE(found->empty());
+  // Wrong shapes are named.
+  EXPECT_THAT(DecodeClassifyRegress({Blob({1, 2}, {0, 0}), boxes}, d)
+                  .status()
+                  .message(),
+              HasSubstr("wants outputs [1, 3] and [1, 12]"));
+}
+
+TEST(DecodeTest, CenterGridFindsPeaksAndTheirBoxes) {
+  const OutputDecoding d = Decoding({ObjectClass::kDiver, ObjectClass::kRobot});
+  // A 2x4 grid over the 100x50 input: 25 px cells.
+  std::vector<float> centres(2 * 8, -10.0f);
+  centres[1 * 4 + 2] = 2.0f;              // Diver peak at row 1, col 2.
+  centres[1 * 4 + 1] = 1.0f;              // Its weaker neighbour: not a peak.
+  centres[8 + 0 * 4 + 0] = 0.5f;          // Robot peak at row 0, col 0.
+  std::vector<float> boxes(4 * 8, 0.0f);  // Centres mid-cell (sigmoid 0).
+  boxes[2 * 8 + 1 * 4 + 2] = std::log(20.0f);  // Diver 20 x 10 input px.
+  boxes[3 * 8 + 1 * 4 + 2] = std::log(10.0f);
+  auto found = DecodeCenterGrid(
+      {Blob({1, 2, 2, 4}, centres), Blob({1, 4, 2, 4}, boxes)}, d);
+  ASSERT_TRUE(found.ok()) << found.status();
+  ASSERT_EQ(found->size(), 2u);
+  const Detection& diver = (*found)[0];
+  EXPECT_EQ(diver.object_class, ObjectClass::kDiver);
+  // Centre (2.5 x 25, 1.5 x 25) = (62.5, 37.5) input px, 20 x 10 -> x2.
+  EXPECT_NEAR(diver.box.x, (62.5 - 10) * 2, 1e-3);
+  EXPECT_NEAR(diver.box.y, (37.5 - 5) * 2, 1e-3);
+  EXPECT_NEAR(diver.box.width, 40, 1e-3);
+  EXPECT_NEAR(diver.confidence, 1 / (1 + std::exp(-2.0)), 1e-5);
+  EXPECT_EQ((*found)[1].object_class, ObjectClass::kRobot);
+  // A grid with the wrong class count is refused.
+  EXPECT_THAT(
+      DecodeCenterGrid({Blob({1, 3, 2, 4}, {}), Blob({1, 4, 2, 4}, {})}, d)
+          .status()
+          .message(),
+      HasSubstr("wants outputs [1, 2, H, W]"));
+}
+
+TEST(DecodeTest, SsdAndYoloSuppressOverlapsPerClass) {
+  OutputDecoding d = Decoding({std::nullopt, ObjectClass::kDiver});
+  // Three SSD boxes: two overlapping divers and a separate one.
+  const cv::Mat boxes = Blob({1, 3, 4}, {0.1f, 0.1f, 0.5f, 0.5f,   //
+                                         0.12f, 0.1f, 0.5f, 0.5f,  //
+                                         0.6f, 0.6f, 0.9f, 0.9f});
+  const cv::Mat scores = Blob({1, 3, 2}, {0.1f, 0.9f, 0.2f, 0.8f, 0.3f, 0.7f});
+  auto ssd = DecodeSsd({boxes, scores}, d);
+  ASSERT_TRUE(ssd.ok()) << ssd.status();
+  ASSERT_EQ(ssd->size(), 2u);
+  EXPECT_FLOAT_EQ((*ssd)[0].confidence, 0.9f);
+  EXPECT_FLOAT_EQ((*ssd)[1].confidence, 0.7f);
+
+  // YOLO rows: cx, cy, w, h (input px), objectness, two class probabilities.
+  const cv::Mat rows = Blob({1, 2, 7}, {50, 25, 20, 10, 0.9f, 0.1f, 0.9f,  //
+                                        50, 25, 20, 10, 0.4f, 0.1f, 0.9f});
+  auto yolo = DecodeYolo({rows}, d);
+  ASSERT_TRUE(yolo.ok()) << yolo.status();
+  ASSERT_EQ(yolo->size(), 1u);  // The second scores 0.36 < 0.5.
+  EXPECT_NEAR((*yolo)[0].confidence, 0.81f, 1e-6);
+  EXPECT_NEAR((*yolo)[0].box.x, 80, 1e-4);  // (50 - 10) x 2.
+  EXPECT_THAT(DecodeYolo({rows, rows}, d).status().message(),
+              HasSubstr("YOLO needs 1 outputs"));
+}
+
+TEST(DecodeTest, BoxesAreClippedToTheImage) {
+  OutputDecoding d = Decoding({ObjectClass::kDiver});
+  d.nms_iou = 0;
+  const cv::Mat rows = Blob({1, 1, 6}, {95, 45, 20, 20, 1, 1});
+  auto yolo = DecodeYolo({rows}, d);
+  ASSERT_TRUE(yolo.ok());
+  ASSERT_EQ(yolo->size(), 1u);
+  EXPECT_FLOAT_EQ((*yolo)[0].box.br().x, 200);
+  EXPECT_FLOAT_EQ((*yolo)[0].box.br().y, 100);
+}
+
+}  // namespace
+}  // namespace diverlink::perception

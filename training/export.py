@@ -1,0 +1,76 @@
+# SPDX-License-Identifier: Apache-2.0
+"""ONNX export that OpenCV 4.6's cv::dnn reads, and the check that it does.
+
+Two torch 1.13 habits that cv::dnn 4.6 cannot follow: batch norm is exported
+as BatchNormalization nodes, and initializers with equal values (the folded
+biases of an untrained model, say) are deduplicated into one tensor read
+through Identity nodes. The export folds every BatchNorm2d into the
+convolution before it and then replaces each Identity of an initializer by a
+copy of that tensor, so that the graph holds only Conv, Relu, MaxPool,
+Resize, Concat, Flatten and Gemm.
+"""
+
+import copy
+
+import numpy as np
+import onnx
+import torch
+from torch import nn
+
+
+def fold_batch_norm(model: nn.Module) -> nn.Module:
+    """A copy of `model` (eval mode) with each Conv2d+BatchNorm2d pair in an
+    nn.Sequential replaced by one biased Conv2d and an Identity."""
+    model = copy.deepcopy(model).eval()
+    for seq in [m for m in model.modules() if isinstance(m, nn.Sequential)]:
+        items = list(seq.named_children())
+        for (name, conv), (bn_name, bn) in zip(items, items[1:]):
+            if not (isinstance(conv, nn.Conv2d) and isinstance(bn, nn.BatchNorm2d)):
+                continue
+            scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+            fused = nn.Conv2d(conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride,
+                              conv.padding, conv.dilation, conv.groups, bias=True)
+            with torch.no_grad():
+                fused.weight.copy_(conv.weight * scale.reshape(-1, 1, 1, 1))
+                bias = conv.bias if conv.bias is not None else torch.zeros_like(bn.running_mean)
+                fused.bias.copy_((bias - bn.running_mean) * scale + bn.bias)
+            setattr(seq, name, fused)
+            setattr(seq, bn_name, nn.Identity())
+    return model
+
+
+def export_onnx(model: nn.Module, path: str, output_names=("centres", "boxes")) -> None:
+    folded = fold_batch_norm(model)
+    w, h = model.input_size
+    torch.onnx.export(folded, torch.zeros(1, 3, h, w), path, opset_version=11,
+                      input_names=["image"], output_names=list(output_names),
+                      do_constant_folding=True)
+    graph = onnx.load(path)
+    _inline_initializer_identities(graph)
+    onnx.checker.check_model(graph)
+    onnx.save(graph, path)
+    ops = {node.op_type for node in graph.graph.node}
+    unsupported = ops & {"BatchNormalization", "Identity", "LRN"}
+    if unsupported:
+        raise RuntimeError(f"{path}: export left {sorted(unsupported)} that cv::dnn 4.6 cannot read")
+
+
+def _inline_initializer_identities(graph: onnx.ModelProto) -> None:
+    initializers = {t.name: t for t in graph.graph.initializer}
+    kept = []
+    for node in graph.graph.node:
+        if node.op_type == "Identity" and node.input[0] in initializers:
+            copy_ = onnx.TensorProto()
+            copy_.CopyFrom(initializers[node.input[0]])
+            copy_.name = node.output[0]
+            graph.graph.initializer.append(copy_)
+        else:
+            kept.append(node)
+    del graph.graph.node[:]
+    graph.graph.node.extend(kept)
+
+
+def torch_outputs(model: nn.Module, blob: np.ndarray):
+    """The model's outputs (eval mode, batch norm folded) on an NCHW blob."""
+    with torch.no_grad():
+        return [t.numpy() for t in fold_batch_norm(model)(torch.from_numpy(blob))]

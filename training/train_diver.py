@@ -1,0 +1,397 @@
+#!/usr/bin/python3
+# SPDX-License-Identifier: Apache-2.0
+"""Trains a diver detector and exports it for perception/'s OnnxDetector.
+
+Run with Debian's interpreter, which has python3-torch, python3-onnx,
+python3-numpy and python3-opencv:
+
+  /usr/bin/python3 training/train_diver.py --arch=compact \\
+      --train=sim:/data/sim/train --val=sim:/data/sim/val \\
+      --epochs=12 --out=models/diver-compact
+
+Data sources (repeatable): sim:DIR (diverlink-synth dataset folders),
+yolo:IMAGES,LABELS,NAMES (YOLO txt, e.g. VDD-C) and coco:INSTANCES.json,IMAGES.
+The sim's test seeds are never read here: pass train and val folders only.
+
+The output folder gets model.onnx, model.textproto (the description the C++
+detector reads), reference.yml (an input and PyTorch's outputs, for the
+C++ equivalence test), metrics.json (val figures per epoch and the chosen
+score threshold) and weights.pt (PyTorch's state dict, to fine-tune from).
+"""
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import datasets  # noqa: E402
+import export  # noqa: E402
+import models  # noqa: E402
+
+# Class order of the networks' outputs.
+PAPER_CLASSES = ("diver", "robot", "background")
+GRID_CLASSES = ("diver", "robot")
+
+
+def load_samples(specs):
+    samples = []
+    for spec in specs:
+        kind, _, arg = spec.partition(":")
+        parts = arg.split(",")
+        if kind == "sim" and len(parts) == 1:
+            samples += datasets.read_sim(parts[0])
+        elif kind == "yolo" and len(parts) == 3:
+            samples += datasets.read_yolo(*parts)
+        elif kind == "coco" and len(parts) == 2:
+            samples += datasets.read_coco(*parts)
+        else:
+            raise SystemExit(f"bad data source {spec!r}: want sim:DIR, "
+                             "yolo:IMAGES,LABELS,NAMES or coco:INSTANCES,IMAGES")
+    return samples
+
+
+def preprocess(bgr, size):
+    """The C++ detector's preprocessing (OnnxDetector): area resize, RGB."""
+    return cv2.cvtColor(cv2.resize(bgr, size, interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2RGB)
+
+
+def load_images(samples, size):
+    """uint8 (N, H, W, 3) RGB at the network's input size, and the boxes of
+    each sample scaled to it (class index, x0, y0, x1, y1)."""
+    images = np.empty((len(samples), size[1], size[0], 3), np.uint8)
+    boxes = []
+    for i, s in enumerate(samples):
+        bgr = cv2.imread(s.image, cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise SystemExit(f"{s.image}: cannot read the image")
+        images[i] = preprocess(bgr, size)
+        sx, sy = size[0] / bgr.shape[1], size[1] / bgr.shape[0]
+        boxes.append([(GRID_CLASSES.index(b.name), b.x_min * sx, b.y_min * sy, b.x_max * sx, b.y_max * sy)
+                      for b in s.boxes if b.name in GRID_CLASSES])
+    return images, boxes
+
+
+def augment(images, boxes, rng, size):
+    """Random horizontal flips and brightness/contrast jitter."""
+    images = images.astype(np.float32)
+    out_boxes = []
+    for i in range(len(images)):
+        b = boxes[i]
+        if rng.random() < 0.5:
+            images[i] = images[i, :, ::-1]
+            b = [(c, size[0] - x1, y0, size[0] - x0, y1) for c, x0, y0, x1, y1 in b]
+        gain, bias = rng.uniform(0.8, 1.2), rng.uniform(-20, 20)
+        images[i] = np.clip(images[i] * gain + bias, 0, 255)
+        out_boxes.append(b)
+    return images, out_boxes
+
+
+def to_blob(images):
+    return torch.from_numpy(np.ascontiguousarray(images.transpose(0, 3, 1, 2), dtype=np.float32) / 255.0)
+
+
+# --- The compact model: centre-grid targets, loss and decoding. -------------
+
+def grid_targets(boxes, grid, stride):
+    """Heat maps (N, C, H, W) with a Gaussian at each box centre, box targets
+    (N, 4, H, W) and their mask (N, H, W) at the centre cells."""
+    n, (gw, gh) = len(boxes), grid
+    heat = np.zeros((n, len(GRID_CLASSES), gh, gw), np.float32)
+    target = np.zeros((n, 4, gh, gw), np.float32)
+    mask = np.zeros((n, gh, gw), np.float32)
+    ys, xs = np.mgrid[0:gh, 0:gw].astype(np.float32)
+    for i, image_boxes in enumerate(boxes):
+        for c, x0, y0, x1, y1 in image_boxes:
+            w, h = max(x1 - x0, 1.0), max(y1 - y0, 1.0)
+            cx, cy = (x0 + x1) / 2 / stride, (y0 + y1) / 2 / stride
+            col, row = min(int(cx), gw - 1), min(int(cy), gh - 1)
+            sx, sy = max(w / stride / 6, 0.5), max(h / stride / 6, 0.5)
+            g = np.exp(-((xs - col) ** 2 / (2 * sx * sx) + (ys - row) ** 2 / (2 * sy * sy)))
+            heat[i, c] = np.maximum(heat[i, c], g)
+            heat[i, c, row, col] = 1.0
+            target[i, :, row, col] = (cx - col, cy - row, math.log(w), math.log(h))
+            mask[i, row, col] = 1.0
+    return torch.from_numpy(heat), torch.from_numpy(target), torch.from_numpy(mask)
+
+
+def grid_loss(outputs, boxes, model):
+    centres, box_out = outputs
+    grid = (centres.shape[3], centres.shape[2])
+    heat, target, mask = grid_targets(boxes, grid, model.stride)
+    p = torch.sigmoid(centres).clamp(1e-4, 1 - 1e-4)
+    pos = heat.eq(1).float()
+    # CenterNet's penalty-reduced focal loss.
+    focal = -(pos * (1 - p) ** 2 * torch.log(p) +
+              (1 - pos) * (1 - heat) ** 4 * p ** 2 * torch.log(1 - p)).sum()
+    num = max(pos.sum().item(), 1.0)
+    m = mask.unsqueeze(1)
+    offset = (torch.abs(torch.sigmoid(box_out[:, :2]) - target[:, :2]) * m).sum()
+    size = (torch.abs(box_out[:, 2:] - target[:, 2:]) * m).sum()
+    return (focal + offset + size) / num
+
+
+def decode_grid(centres, box_out, stride, threshold):
+    """The best box of each class per image (the C++ decoder's rule with
+    nms_iou = 0): [(class, score, x0, y0, x1, y1) ...] per image."""
+    p = torch.sigmoid(centres)
+    n, c, gh, gw = p.shape
+    results = []
+    for i in range(n):
+        found = []
+        for k in range(c):
+            score, idx = p[i, k].flatten().max(0)
+            if score.item() < threshold:
+                continue
+            row, col = divmod(idx.item(), gw)
+            dx, dy = torch.sigmoid(box_out[i, :2, row, col]).tolist()
+            w, h = torch.exp(box_out[i, 2:, row, col]).tolist()
+            cx, cy = (col + dx) * stride, (row + dy) * stride
+            found.append((k, score.item(), cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2))
+        results.append(found)
+    return results
+
+
+# --- The paper's model: one object per image. --------------------------------
+
+def paper_targets(boxes, size):
+    labels, target = [], np.zeros((len(boxes), 4), np.float32)
+    for i, image_boxes in enumerate(boxes):
+        divers = [b for b in image_boxes if b[0] == 0]
+        pick = divers or image_boxes
+        if not pick:
+            labels.append(PAPER_CLASSES.index("background"))
+            continue
+        c, x0, y0, x1, y1 = max(pick, key=lambda b: (b[3] - b[1]) * (b[4] - b[2]))
+        labels.append(c)
+        target[i] = (x0 / size[0], y0 / size[1], x1 / size[0], y1 / size[1])
+    return torch.tensor(labels), torch.from_numpy(target)
+
+
+def paper_loss(outputs, boxes, model):
+    logits, box_out = outputs
+    labels, target = paper_targets(boxes, model.input_size)
+    loss = F.cross_entropy(logits, labels)
+    obj = labels != PAPER_CLASSES.index("background")
+    if obj.any():
+        chosen = box_out.view(-1, model.num_classes, 4)[torch.arange(len(labels)), labels]
+        loss = loss + F.mse_loss(chosen[obj], target[obj], reduction="sum") / len(labels)
+    return loss
+
+
+def decode_paper(logits, box_out, size, threshold):
+    prob = torch.softmax(logits, 1)
+    results = []
+    for i in range(len(prob)):
+        k = int(prob[i].argmax())
+        if PAPER_CLASSES[k] == "background" or prob[i, k] < threshold:
+            results.append([])
+            continue
+        x0, y0, x1, y1 = box_out[i].view(-1, 4)[k].tolist()
+        results.append([(k, prob[i, k].item(), x0 * size[0], y0 * size[1], x1 * size[0], y1 * size[1])])
+    return results
+
+
+# --- Evaluation (../shared/spec/metrics.md: IoU >= 0.5). ---------------------
+
+def iou(a, b):
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+def diver_metrics(predictions, boxes):
+    """Positive / missed / wrong over frames with a diver, mean IoU over the
+    positives, false alarms over frames without one. Predictions and boxes
+    are in the same (input) pixels; the best-scoring diver box counts."""
+    pos = missed = wrong = alarms = negatives = 0
+    ious = []
+    for found, image_boxes in zip(predictions, boxes):
+        divers = [b[1:] for b in image_boxes if b[0] == 0]
+        best = max((f for f in found if f[0] == 0), key=lambda f: f[1], default=None)
+        if not divers:
+            negatives += 1
+            alarms += best is not None
+            continue
+        if best is None:
+            missed += 1
+            continue
+        overlap = max(iou(best[2:], d) for d in divers)
+        if overlap >= 0.5:
+            pos += 1
+            ious.append(overlap)
+        else:
+            wrong += 1
+    frames = max(pos + missed + wrong, 1)
+    return {"positive": pos / frames, "missed": missed / frames, "wrong": wrong / frames,
+            "mean_iou_positive": float(np.mean(ious)) if ious else 0.0,
+            "false_alarms": alarms / max(negatives, 1), "frames": pos + missed + wrong,
+            "negative_frames": negatives}
+
+
+def predict(model, images, threshold, batch=64):
+    model.eval()
+    results = []
+    with torch.no_grad():
+        for start in range(0, len(images), batch):
+            out = model(to_blob(images[start:start + batch]))
+            if isinstance(model, models.CompactNet):
+                results += decode_grid(*out, model.stride, threshold)
+            else:
+                results += decode_paper(*out, model.input_size, threshold)
+    model.train()
+    return results
+
+
+def choose_threshold(model, images, boxes):
+    """The score threshold with the most positive minus ten times the wrong
+    and false-alarm rates on val (wrong boxes steer the robot away)."""
+    best = None
+    for t in (0.2, 0.3, 0.4, 0.5, 0.6, 0.7):
+        m = diver_metrics(predict(model, images, t), boxes)
+        value = m["positive"] - 10 * (m["wrong"] + m["false_alarms"]) / 2
+        if best is None or value > best[0]:
+            best = (value, t, m)
+    return best[1], best[2]
+
+
+# --- Export. -----------------------------------------------------------------
+
+def write_description(model, path, threshold):
+    w, h = model.input_size
+    grid = isinstance(model, models.CompactNet)
+    classes = GRID_CLASSES if grid else PAPER_CLASSES
+    outputs = ("centres", "boxes") if grid else ("logits", "boxes")
+    lines = [
+        "# SPDX-License-Identifier: Apache-2.0",
+        "# Written by training/train_diver.py; schema: perception/detector_model.proto.",
+        f'name: "diver-{"compact" if grid else "paper"}"',
+        'onnx_file: "model.onnx"',
+        f"input_width: {w}",
+        f"input_height: {h}",
+        "channel_order: CHANNEL_ORDER_RGB",
+        *["mean: 0" for _ in range(3)],
+        *[f"scale: {1 / 255.0:.9g}" for _ in range(3)],
+        *[f'class_names: "{c}"' for c in classes],
+        f"layout: {'OUTPUT_LAYOUT_CENTER_GRID' if grid else 'OUTPUT_LAYOUT_CLASSIFY_REGRESS'}",
+        *[f'output_names: "{o}"' for o in outputs],
+        f"score_threshold: {threshold}",
+        "nms_iou: 0.4" if grid else "nms_iou: 0",
+    ]
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
+
+
+def write_reference(model, path, image_rgb):
+    """An input image and PyTorch's outputs for it, in OpenCV FileStorage
+    YAML (outputs flattened; their shapes beside them)."""
+    blob = to_blob(image_rgb[None]).numpy()
+    outs = export.torch_outputs(model, blob)
+    fs = cv2.FileStorage(path, cv2.FILE_STORAGE_WRITE)
+    fs.write("image_rgb", image_rgb)
+    fs.write("num_outputs", len(outs))
+    for i, o in enumerate(outs):
+        fs.write(f"output{i}", o.reshape(1, -1).astype(np.float32))
+        fs.write(f"shape{i}", np.array(o.shape, np.int32).reshape(1, -1))
+    fs.release()
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--arch", choices=sorted(models.ARCHITECTURES), default="compact")
+    ap.add_argument("--train", action="append", required=True, help="data source (repeatable)")
+    ap.add_argument("--val", action="append", required=True, help="data source (repeatable)")
+    ap.add_argument("--epochs", type=int, default=12)
+    ap.add_argument("--batch", type=int, default=32)
+    ap.add_argument("--lr", type=float, default=None,
+                    help="default: 1e-3 RMSProp for paper (the paper's), 2e-3 Adam for compact")
+    ap.add_argument("--max_steps", type=int, default=0, help="stop after this many steps (smoke runs)")
+    ap.add_argument("--max_samples", type=int, default=0, help="use only the first N samples of each set")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--no_weights", action="store_true",
+                    help="skip weights.pt (the paper model's is 380 MB)")
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args()
+
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(args.threads)
+    cv2.setNumThreads(args.threads)
+    rng = np.random.default_rng(args.seed)
+    model = models.ARCHITECTURES[args.arch]()
+    size = model.input_size
+
+    train, val = load_samples(args.train), load_samples(args.val)
+    if args.max_samples:
+        train, val = train[:args.max_samples], val[:args.max_samples]
+    if not train or not val:
+        raise SystemExit("no training or validation samples")
+    t0 = time.time()
+    train_images, train_boxes = load_images(train, size)
+    val_images, val_boxes = load_images(val, size)
+    print(f"{len(train)} train / {len(val)} val images at {size[0]}x{size[1]} "
+          f"loaded in {time.time() - t0:.0f} s", flush=True)
+
+    if args.arch == "paper":
+        opt = torch.optim.RMSprop(model.parameters(), lr=args.lr or 1e-3)
+        loss_fn = paper_loss
+    else:
+        opt = torch.optim.Adam(model.parameters(), lr=args.lr or 2e-3)
+        loss_fn = grid_loss
+    steps_per_epoch = math.ceil(len(train) / args.batch)
+    total_steps = args.max_steps or args.epochs * steps_per_epoch
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=opt.param_groups[0]["lr"],
+                                                total_steps=total_steps, pct_start=0.1)
+    os.makedirs(args.out, exist_ok=True)
+    history, step = [], 0
+    for epoch in range(args.epochs):
+        order = rng.permutation(len(train))
+        t0, losses = time.time(), []
+        for start in range(0, len(order), args.batch):
+            idx = order[start:start + args.batch]
+            images, boxes = augment(train_images[idx], [train_boxes[i] for i in idx], rng, size)
+            loss = loss_fn(model(torch.from_numpy(images.transpose(0, 3, 1, 2).copy() / 255.0)), boxes, model)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            losses.append(loss.item())
+            step += 1
+            if not math.isfinite(losses[-1]):
+                raise SystemExit(f"epoch {epoch} step {step}: loss is {losses[-1]}")
+            if step >= total_steps:
+                break
+        m = diver_metrics(predict(model, val_images, 0.5), val_boxes)
+        history.append({"epoch": epoch, "loss": float(np.mean(losses)), "val_at_0.5": m,
+                        "seconds": time.time() - t0})
+        print(json.dumps(history[-1]), flush=True)
+        if step >= total_steps:
+            break
+
+    threshold, val_metrics = choose_threshold(model, val_images, val_boxes)
+    if not args.no_weights:
+        torch.save(model.state_dict(), os.path.join(args.out, "weights.pt"))
+    names = ("centres", "boxes") if args.arch == "compact" else ("logits", "boxes")
+    export.export_onnx(model, os.path.join(args.out, "model.onnx"), names)
+    write_description(model, os.path.join(args.out, "model.textproto"), threshold)
+    write_reference(model, os.path.join(args.out, "reference.yml"), val_images[0])
+    macs, params = models.count_macs_and_params(model)
+    with open(os.path.join(args.out, "metrics.json"), "w") as f:
+        json.dump({"arch": args.arch, "command": " ".join(sys.argv), "seed": args.seed,
+                   "train_images": len(train), "val_images": len(val), "steps": step,
+                   "macs": macs, "params": params, "score_threshold": threshold,
+                   "val": val_metrics, "history": history}, f, indent=1)
+    print(json.dumps({"threshold": threshold, "val": val_metrics, "macs": macs, "params": params}))
+
+
+if __name__ == "__main__":
+    main()
