@@ -57,9 +57,9 @@ diverlink_test(mdpm_test mdpm_test.cc diverlink_perception)
 # The Kalman box tracker.
 diverlink_test(box_tracker_test box_tracker_test.cc diverlink_perception)
 
-# The ONNX detectors, and the training scripts' readers and smoke run
-# (Debian's python3-torch), whose exports onnx_detector_test compares with
-# PyTorch's outputs.
+# The ONNX detectors, and the training scripts' readers, smoke run and SSD
+# and YOLO layout examples (Debian's python3-torch), whose exports
+# onnx_detector_test compares with PyTorch's outputs and runs end to end.
 add_test(NAME training_test
          COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/training/tests/training_test.py
                  --synth=$<TARGET_FILE:diverlink-synth>

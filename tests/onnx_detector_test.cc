@@ -68,21 +68,80 @@ TEST(OnnxDetectorTest, ShippedModelMatchesPyTorch) {
       1e-4);
 }
 
-// The smoke run's exports, one per architecture (training_test writes them
-// first: CTest orders the two by a fixture).
+// The smoke run's exports, one per architecture, and the SSD and YOLO
+// layout examples of training/export_layout_examples.py (training_test
+// writes them first: CTest orders the two by a fixture).
+std::string SmokeExport(const std::string& name) {
+  return std::string(DIVERLINK_BINARY_DIR) + "/training-smoke/" + name;
+}
+
 class ExportedArchitectureTest : public ::testing::TestWithParam<const char*> {
 };
 
 TEST_P(ExportedArchitectureTest, MatchesPyTorch) {
-  const std::string dir =
-      std::string(DIVERLINK_BINARY_DIR) + "/training-smoke/" + GetParam();
+  const std::string dir = SmokeExport(GetParam());
   if (!std::filesystem::exists(dir + "/model.textproto"))
     GTEST_SKIP() << "no smoke-run export at " << dir;
   EXPECT_LE(MaxDifferenceFromReference(dir), 1e-4);
 }
 
 INSTANTIATE_TEST_SUITE_P(Architectures, ExportedArchitectureTest,
-                         ::testing::Values("compact", "paper"));
+                         ::testing::Values("compact", "paper", "ssd", "yolo"));
+
+// A lab's own model through the generic adapter, end to end: the layout
+// examples' hand-set weights score each cell of an 8 x 6 grid (80 px cells
+// on a 640 x 480 frame) by its mean colour, a white cell as a diver and a
+// yellow one as a robot, and report the cell as the box. Their channel
+// orders and normalisations differ from the shipped model's, so a frame
+// read in the wrong order would turn the yellow robot into a cyan diver.
+class LayoutExampleTest : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(LayoutExampleTest, FindsBrightRectanglesAndNothingInTheDark) {
+  const std::string dir = SmokeExport(GetParam());
+  if (!std::filesystem::exists(dir + "/model.textproto"))
+    GTEST_SKIP() << "no layout example at " << dir;
+  absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> model =
+      LoadDetectorModel(dir + "/model.textproto");
+  ASSERT_TRUE(model.ok()) << model.status();
+  absl::StatusOr<std::unique_ptr<OnnxDetector>> detector =
+      OnnxDetector::Create(*model);
+  ASSERT_TRUE(detector.ok()) << detector.status();
+
+  cv::Mat frame(480, 640, CV_8UC3, cv::Scalar(20, 20, 20));
+  absl::StatusOr<std::vector<Detection>> found =
+      (*detector)->Detect(frame, absl::Now());
+  ASSERT_TRUE(found.ok()) << found.status();
+  EXPECT_TRUE(found->empty());
+
+  // Cell-sized rectangles 8 px right of and below the cells at column 3,
+  // row 2 and column 6, row 4, so that each covers 81% of its cell (which
+  // then scores 0.89 or more) and 9% or less of a neighbour (below 0.05).
+  // The cell box's IoU with its rectangle is 72^2 / (2 x 80^2 - 72^2) =
+  // 0.68; 0.5, the evaluation's bar for a correct box, holds for offsets up
+  // to 14 px.
+  const cv::Rect2f white(248, 168, 80, 80), yellow(488, 328, 80, 80);
+  cv::rectangle(frame, white, cv::Scalar(255, 255, 255), cv::FILLED);
+  cv::rectangle(frame, yellow, cv::Scalar(0, 230, 255), cv::FILLED);
+  found = (*detector)->Detect(frame, absl::Now());
+  ASSERT_TRUE(found.ok()) << found.status();
+  ASSERT_EQ(found->size(), 2u);
+  for (const Detection& d : *found) {
+    const bool diver = d.object_class == ObjectClass::kDiver;
+    const cv::Rect2f& expected = diver ? white : yellow;
+    const cv::Rect2f cell =
+        diver ? cv::Rect2f(240, 160, 80, 80) : cv::Rect2f(480, 320, 80, 80);
+    EXPECT_GE(Iou(d.box, expected), 0.5f) << (diver ? "diver" : "robot");
+    EXPECT_NEAR(d.box.x, cell.x, 1e-3);
+    EXPECT_NEAR(d.box.y, cell.y, 1e-3);
+    EXPECT_NEAR(d.box.width, cell.width, 1e-3);
+    EXPECT_NEAR(d.box.height, cell.height, 1e-3);
+    EXPECT_GT(d.confidence, 0.8f);
+  }
+  EXPECT_NE((*found)[0].object_class, (*found)[1].object_class);
+}
+
+INSTANTIATE_TEST_SUITE_P(Layouts, LayoutExampleTest,
+                         ::testing::Values("ssd", "yolo"));
 
 TEST(OnnxDetectorTest, ShippedModelFindsNothingInEmptyWaterAndIsStateless) {
   absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> model =

@@ -12,6 +12,7 @@ Resize, Concat, Flatten and Gemm.
 
 import copy
 
+import cv2
 import numpy as np
 import onnx
 import torch
@@ -71,6 +72,25 @@ def _inline_initializer_identities(graph: onnx.ModelProto) -> None:
 
 
 def torch_outputs(model: nn.Module, blob: np.ndarray):
-    """The model's outputs (eval mode, batch norm folded) on an NCHW blob."""
+    """The model's outputs (eval mode, batch norm folded) on an NCHW blob, as
+    a list also when the model returns one tensor (YOLO's layout)."""
     with torch.no_grad():
-        return [t.numpy() for t in fold_batch_norm(model)(torch.from_numpy(blob))]
+        outs = fold_batch_norm(model)(torch.from_numpy(blob))
+    if isinstance(outs, torch.Tensor):
+        outs = (outs,)
+    return [t.numpy() for t in outs]
+
+
+def write_reference(model, path, image_rgb, to_blob):
+    """An input image (uint8 RGB at the model's input size) and PyTorch's
+    outputs for it, in OpenCV FileStorage YAML (outputs flattened; their
+    shapes beside them). `to_blob` is the description's preprocessing: a
+    uint8 (N, H, W, 3) RGB batch to the network's NCHW tensor."""
+    outs = torch_outputs(model, to_blob(image_rgb[None]).numpy())
+    fs = cv2.FileStorage(path, cv2.FILE_STORAGE_WRITE)
+    fs.write("image_rgb", image_rgb)
+    fs.write("num_outputs", len(outs))
+    for i, o in enumerate(outs):
+        fs.write(f"output{i}", o.reshape(1, -1).astype(np.float32))
+        fs.write(f"shape{i}", np.array(o.shape, np.int32).reshape(1, -1))
+    fs.release()

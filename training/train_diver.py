@@ -291,20 +291,6 @@ def write_description(model, path, threshold):
         f.write("\n".join(lines) + "\n")
 
 
-def write_reference(model, path, image_rgb):
-    """An input image and PyTorch's outputs for it, in OpenCV FileStorage
-    YAML (outputs flattened; their shapes beside them)."""
-    blob = to_blob(image_rgb[None]).numpy()
-    outs = export.torch_outputs(model, blob)
-    fs = cv2.FileStorage(path, cv2.FILE_STORAGE_WRITE)
-    fs.write("image_rgb", image_rgb)
-    fs.write("num_outputs", len(outs))
-    for i, o in enumerate(outs):
-        fs.write(f"output{i}", o.reshape(1, -1).astype(np.float32))
-        fs.write(f"shape{i}", np.array(o.shape, np.int32).reshape(1, -1))
-    fs.release()
-
-
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--arch", choices=sorted(models.ARCHITECTURES), default="compact")
@@ -383,7 +369,7 @@ def main():
     names = ("centres", "boxes") if args.arch == "compact" else ("logits", "boxes")
     export.export_onnx(model, os.path.join(args.out, "model.onnx"), names)
     write_description(model, os.path.join(args.out, "model.textproto"), threshold)
-    write_reference(model, os.path.join(args.out, "reference.yml"), val_images[0])
+    export.write_reference(model, os.path.join(args.out, "reference.yml"), val_images[0], to_blob)
     macs, params = models.count_macs_and_params(model)
     with open(os.path.join(args.out, "metrics.json"), "w") as f:
         json.dump({"arch": args.arch, "command": " ".join(sys.argv), "seed": args.seed,

@@ -1,8 +1,9 @@
 #!/usr/bin/python3
 # SPDX-License-Identifier: Apache-2.0
 """Tests of training/: the annotation readers on small files written here,
-and a one-step smoke run of train_diver.py for each architecture on a tiny
-sim data set, whose exports the C++ onnx_detector_test then loads.
+a one-step smoke run of train_diver.py for each architecture on a tiny sim
+data set, and the SSD and YOLO layout examples of export_layout_examples.py;
+the C++ onnx_detector_test then loads their exports.
 
   /usr/bin/python3 training/tests/training_test.py --synth=build/sim/diverlink-synth \\
       --export_dir=build/training-smoke
@@ -23,6 +24,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 TRAINING = os.path.dirname(HERE)
 sys.path.insert(0, TRAINING)
 import datasets  # noqa: E402
+import export  # noqa: E402
+import export_layout_examples as examples  # noqa: E402
 
 ARGS = None
 
@@ -135,6 +138,45 @@ class SmokeRunTest(unittest.TestCase):
                 self.assertTrue(os.path.exists(os.path.join(out, name)), f"{arch}: no {name}")
             with open(os.path.join(out, "metrics.json")) as f:
                 self.assertEqual(json.load(f)["steps"], 1)
+
+
+class LayoutExamplesTest(unittest.TestCase):
+    """The hand-set SSD and YOLO examples find what their docstring says in
+    PyTorch, and export for the C++ adapter test."""
+
+    def scores(self, model, image_rgb):
+        """Per cell (6 x 8) the diver and robot scores as the C++ decoders
+        compute them."""
+        outs = export.torch_outputs(model, examples.to_blob(model, image_rgb[None]).numpy())
+        if isinstance(model, examples.SsdExample):
+            p = outs[1][0]
+            diver, robot = p[:, 1], p[:, 2]
+        else:
+            rows = outs[0][0]
+            diver, robot = rows[:, 4] * rows[:, 5], rows[:, 4] * rows[:, 6]
+        return diver.reshape(6, 8), robot.reshape(6, 8)
+
+    def test_rectangles_light_up_their_cells(self):
+        for cls in examples.EXAMPLES.values():
+            model = cls().eval()
+            w, h = model.input_size
+            cw, ch = w // 8, h // 6
+            image = np.full((h, w, 3), 20, np.uint8)
+            image[ch:2 * ch, 2 * cw:3 * cw] = 255                 # White: a diver at (1, 2).
+            image[4 * ch:5 * ch, 5 * cw:6 * cw] = (255, 230, 0)   # Yellow: a robot at (4, 5).
+            diver, robot = self.scores(model, image)
+            self.assertGreater(diver[1, 2], 0.9, cls.name)
+            self.assertGreater(robot[4, 5], 0.9, cls.name)
+            diver[1, 2] = robot[4, 5] = 0
+            self.assertLess(max(diver.max(), robot.max()), 0.05, cls.name)
+
+    def test_exports_each_layout(self):
+        subprocess.run([sys.executable, os.path.join(TRAINING, "export_layout_examples.py"),
+                        f"--out={ARGS.export_dir}"], check=True)
+        for layout in examples.EXAMPLES:
+            for name in ("model.onnx", "model.textproto", "reference.yml"):
+                self.assertTrue(os.path.exists(os.path.join(ARGS.export_dir, layout, name)),
+                                f"{layout}: no {name}")
 
 
 if __name__ == "__main__":
