@@ -88,6 +88,10 @@ absl::Status ValidateMdpmParams(const MdpmParams& p) {
   if (!(p.band_low_hz > 0 && p.band_low_hz <= p.band_high_hz)) {
     return bad("the band must be 0 < band_low_hz <= band_high_hz");
   }
+  if (!(p.min_departure > 0 && p.min_departure <= 255)) {
+    return bad("min_departure must be in (0, 255]");
+  }
+  if (p.box_spread < 0) return bad("box_spread must be >= 0 (0: off)");
   if (!(p.threshold > 0)) return bad("threshold must be positive");
   return absl::OkStatus();
 }
@@ -377,12 +381,24 @@ std::optional<MdpmDetection> MdpmTracker::Process(const cv::Mat& bgr,
   const float low =
       params_.colour ? params_.min_share * 255.0f : params_.range_low;
   const float high = params_.colour ? 255.0f : params_.range_high;
+  // Relative evidence: each window's own background, its mean over the
+  // slide, is subtracted from its values (absolute: nothing is).
+  const size_t m = values_.back().size();
+  background_.assign(m, 0.0f);
+  if (params_.relative) {
+    for (const std::vector<float>& frame : values_) {
+      for (size_t w = 0; w < m; ++w) background_[w] += frame[w] / slide;
+    }
+  }
   std::vector<std::vector<float>> evidence(slide);
   for (int t = 0; t < slide; ++t) {
-    evidence[t].resize(values_[t].size());
-    for (size_t w = 0; w < values_[t].size(); ++w) {
+    evidence[t].resize(m);
+    for (size_t w = 0; w < m; ++w) {
       const float v = values_[t][w];
-      evidence[t][w] = v >= low && v <= high ? in : out;
+      const bool in_range = params_.relative ? std::abs(v - background_[w]) >=
+                                                   params_.min_departure
+                                             : v >= low && v <= high;
+      evidence[t][w] = in_range ? in : out;
     }
   }
   const float radius =
@@ -405,7 +421,10 @@ std::optional<MdpmDetection> MdpmTracker::Process(const cv::Mat& bgr,
   best.bin_hz = static_cast<float>(fps / slide);
   std::vector<float> x(slide), detrended;
   for (const ScoredPath& path : paths) {
-    for (int t = 0; t < slide; ++t) x[t] = values_[t][path.windows[t]];
+    for (int t = 0; t < slide; ++t) {
+      const int w = path.windows[t];
+      x[t] = values_[t][w] - background_[w];
+    }
     detrended = x;
     Detrend(detrended);
     for (int k : bins) {
@@ -442,6 +461,38 @@ std::optional<MdpmDetection> MdpmTracker::Process(const cv::Mat& bgr,
     const cv::Rect r(static_cast<int>(centres_[w].x) - half,
                      static_cast<int>(centres_[w].y) - half, window_, window_);
     box = box.area() == 0 ? r : (box | r);
+  }
+  if (params_.box_spread > 0) {
+    // The newest frame's in-range windows connected (8-neighbourhood) to
+    // the trajectory's newest window, within box_spread windows of it.
+    const int gw = grid_.width, start = best.windows.back();
+    const int sx = start % gw, sy = start / gw;
+    std::vector<int> todo;
+    std::vector<uint8_t> seen(m, 0);
+    if (evidence[slide - 1][start] == in) {
+      todo.push_back(start);
+      seen[start] = 1;
+    }
+    while (!todo.empty()) {
+      const int w = todo.back();
+      todo.pop_back();
+      const int wx = w % gw, wy = w / gw;
+      box |= cv::Rect(static_cast<int>(centres_[w].x) - half,
+                      static_cast<int>(centres_[w].y) - half, window_, window_);
+      for (int ny = wy - 1; ny <= wy + 1; ++ny) {
+        for (int nx = wx - 1; nx <= wx + 1; ++nx) {
+          if (nx < 0 || ny < 0 || nx >= gw || ny >= grid_.height) continue;
+          if (std::abs(nx - sx) > params_.box_spread ||
+              std::abs(ny - sy) > params_.box_spread) {
+            continue;
+          }
+          const int n = ny * gw + nx;
+          if (seen[n] || evidence[slide - 1][n] != in) continue;
+          seen[n] = 1;
+          todo.push_back(n);
+        }
+      }
+    }
   }
   best.box = box & cv::Rect(0, 0, frame_size_.width, frame_size_.height);
   best.confidence = best.score / (best.score + params_.threshold);

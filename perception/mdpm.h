@@ -15,11 +15,22 @@
 // amplitude in the 1-2 Hz band (bins from the real frame rate), and the
 // best sequence is a detection when its score exceeds delta.
 //
+// Two documented departures from the paper, off by default (MdpmParams):
+// relative evidence (a window is in range when its value departs from its
+// own mean over the slide, rather than when it lies in a fixed range R),
+// and a box spread over the newest frame's in-range windows around the
+// trajectory's end. docs/mdpm.md has the validation numbers behind them.
+//
 // Score scale: |X[k]| of the unnormalised DFT of the T values (0-255) after
 // removing their least-squares line (so that slow drifts, such as a diver
 // coming closer or the light changing, do not leak into the band).
 // A sinusoid of amplitude A grey levels gives A * T / 2 at its bin, so the
-// default delta = 75 with T = 15 is a 10-level flutter.
+// default delta = 75 with T = 15 is a 10-level flutter. The colour
+// feature's values are shares x 255 on the same scale: a fin filling and
+// leaving a window swings them through the whole 0-255, so the same delta
+// is a far smaller flutter in share than in grey levels. With relative
+// evidence the values are departures from each window's slide mean; the
+// detrending removes any constant, so the scale is the same.
 //
 // An MdpmTracker keeps the last T frames of window values; it is not
 // thread-safe (one per session).
@@ -77,22 +88,43 @@ struct MdpmParams {
   float range_high = 70.0f;
   std::optional<HsvRange> colour;
   float min_share = 0.2f;
+  // Relative evidence: instead of the absolute range R, a window is in
+  // range when its value departs from its own mean over the slide by at
+  // least `min_departure` (on the value's 0-255 scale, either way), and
+  // trajectories are scored on those departures. Water that merely looks
+  // like the fins (dark reef water for black fins, a bright floor for
+  // white ones) stays put and never departs; a fin sweeping through a
+  // window does, at the kick frequency. Scoring departures rather than
+  // values keeps a path that hops between windows of different background
+  // levels from faking a flutter.
+  bool relative = false;
+  float min_departure = 3.0f;
   // The swimming band and the detection threshold delta (see the header).
   float band_low_hz = 1.0f;
   float band_high_hz = 2.0f;
   float threshold = 75.0f;
+  // The box: the trajectory keeps to the one or two windows a fin sweeps
+  // through, often at an edge of the diver's visible extent, which grows
+  // and shrinks as the fins kick. With box_spread > 0 the box also takes the
+  // newest frame's in-range windows connected to the trajectory's newest window
+  // (8-neighbourhood), at most box_spread windows from it: the fins' (and the
+  // legs') extent now. 0: the trajectory's windows only (the paper's).
+  int box_spread = 0;
 };
 
 // INVALID_ARGUMENT naming the first bad field.
 absl::Status ValidateMdpmParams(const MdpmParams& params);
 
 struct MdpmDetection {
-  cv::Rect box;          // Pixels: the trajectory's windows, outliers dropped.
-  float score = 0;       // Best band amplitude (see the header).
-  float confidence = 0;  // score / (score + threshold), in (0, 1).
+  // Pixels: the trajectory's windows, outliers dropped (and with
+  // box_spread, the newest frame's in-range windows around its end).
+  cv::Rect box;
+  float score = 0;         // Best band amplitude (see the header).
+  float confidence = 0;    // score / (score + threshold), in (0, 1).
   float frequency_hz = 0;  // The band bin of the best amplitude.
   // The trajectory: one window index per frame of the slide, oldest first,
-  // and its values.
+  // and its values (with relative evidence, less each window's mean over
+  // the slide).
   std::vector<int> windows;
   std::vector<float> values;
   // The amplitude spectrum |X[k]| of the detrended values, k = 0 .. T/2,
@@ -202,6 +234,9 @@ class MdpmTracker {
   // Per frame of the slide: window values and capture time.
   std::deque<std::vector<float>> values_;
   std::deque<absl::Time> times_;
+  // Per window: the mean value over the slide with relative evidence, else
+  // 0.
+  std::vector<float> background_;
   // Scratch.
   cv::Mat small_, gray_, hsv_, mask_;
 };

@@ -93,6 +93,9 @@ absl::StatusOr<perception::MdpmParams> MdpmParamsFrom(
     p.range_low = o.intensity_low();
     p.range_high = o.intensity_high();
   }
+  p.relative = o.relative_evidence();
+  if (o.min_departure() > 0) p.min_departure = o.min_departure();
+  p.box_spread = static_cast<int>(o.box_spread());
   if (absl::Status s = perception::ValidateMdpmParams(p); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat("pipelines.", s.message()));
   }

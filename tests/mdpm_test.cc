@@ -1,8 +1,9 @@
 // SPDX-License-Identifier: Apache-2.0
 //
 // The MDPM tracker: the p-best Viterbi against brute force over all M^T
-// sequences, the DFT band bins for several frame rates, and synthetic
-// flicker at 1.5 Hz (a diver) and 4 Hz (not one).
+// sequences, the DFT band bins for several frame rates, synthetic flicker
+// at 1.5 Hz (a diver) and 4 Hz (not one), relative evidence and the box
+// spread.
 
 #include "perception/mdpm.h"
 
@@ -188,6 +189,14 @@ TEST(MdpmTest, InvalidParamsAreNamed) {
   p.band_low_hz = 3;
   EXPECT_FALSE(ValidateMdpmParams(p).ok());
   EXPECT_TRUE(ValidateMdpmParams(MdpmParams()).ok());
+  p = MdpmParams();
+  p.min_departure = 0;
+  EXPECT_THAT(std::string(ValidateMdpmParams(p).message()),
+              ::testing::HasSubstr("min_departure"));
+  p = MdpmParams();
+  p.box_spread = -1;
+  EXPECT_THAT(std::string(ValidateMdpmParams(p).message()),
+              ::testing::HasSubstr("box_spread"));
   EXPECT_FALSE(FlipperColourPreset("pink").ok());
   EXPECT_TRUE(FlipperColourPreset("yellow").ok());
 }
@@ -256,6 +265,89 @@ TEST(MdpmTest, FlickerOutsideTheBandOrNoneIsNotADiver) {
   EXPECT_EQ(Detections(4.0), 0) << "4 Hz";
   EXPECT_EQ(Detections(0.3), 0) << "0.3 Hz";
   EXPECT_EQ(Detections(1.5, nullptr, 0, /*flicker=*/false), 0) << "steady";
+}
+
+// A mid-grey scene with a static dark patch inside the default range R
+// (0-70) and a bright 60x60 blob at (420, 300) swinging between 170 and
+// 230 at `hz` (none when 0), or `bar_px` wide instead.
+cv::Mat PatchAndBrightBlob(int frame, double fps, double hz, int bar_px = 60) {
+  cv::Mat img(480, 640, CV_8UC3, cv::Scalar::all(140));
+  cv::rectangle(img, cv::Rect(20, 20, 200, 150), cv::Scalar::all(30),
+                cv::FILLED);
+  const double level =
+      hz > 0 ? 200 + 30 * std::sin(2 * M_PI * hz * frame / fps) : 200;
+  cv::rectangle(img, cv::Rect(420 - bar_px / 2, 270, bar_px, 60),
+                cv::Scalar::all(level), cv::FILLED);
+  return img;
+}
+
+std::vector<MdpmDetection> TrackBlob(const MdpmParams& params, double hz,
+                                     int bar_px = 60) {
+  MdpmTracker tracker(params);
+  std::vector<MdpmDetection> found;
+  for (int f = 0; f < 60; ++f) {
+    auto d = tracker.Process(PatchAndBrightBlob(f, 10, hz, bar_px),
+                             absl::FromUnixMillis(f * 100));
+    if (d) found.push_back(*d);
+  }
+  return found;
+}
+
+MdpmParams Relative() {
+  MdpmParams p;
+  p.relative = true;
+  return p;
+}
+
+TEST(MdpmTest, AbsoluteEvidenceSettlesOnTheStaticPatchInRange) {
+  // The reason for relative evidence: the paths keep to the dark patch,
+  // which never flutters, and the bright flicker is never inspected.
+  EXPECT_THAT(TrackBlob(MdpmParams(), 1.5), IsEmpty());
+}
+
+TEST(MdpmTest, RelativeEvidenceFindsTheFlutterWhateverItsLevel) {
+  const std::vector<MdpmDetection> found = TrackBlob(Relative(), 1.5);
+  EXPECT_GE(found.size(), 40u);  // Of the 46 frames after bootstrapping.
+  ASSERT_FALSE(found.empty());
+  const MdpmDetection& d = found.back();
+  const cv::Point2f centre(d.box.x + d.box.width * 0.5f,
+                           d.box.y + d.box.height * 0.5f);
+  EXPECT_LT(cv::norm(centre - cv::Point2f(420, 300)), 30) << d.box;
+  // The values are departures from the windows' slide means, not levels
+  // near 200.
+  for (float v : d.values) EXPECT_LT(std::abs(v), 60) << v;
+}
+
+TEST(MdpmTest, RelativeEvidenceIgnoresASteadySceneAndOutOfBandFlicker) {
+  EXPECT_THAT(TrackBlob(Relative(), 0), IsEmpty()) << "steady";
+  EXPECT_THAT(TrackBlob(Relative(), 4.0), IsEmpty()) << "4 Hz";
+  EXPECT_THAT(TrackBlob(Relative(), 0.3), IsEmpty()) << "0.3 Hz";
+}
+
+TEST(MdpmTest, BoxSpreadCoversTheNewestInRangeWindowsUpToItsReach) {
+  // A 240 px wide, two-window high bar flickering as one: the trajectory
+  // keeps to one of its windows; the spread takes the bar's other windows
+  // in the newest frame, but no more than box_spread windows from the
+  // trajectory's end.
+  MdpmParams p = Relative();
+  const std::vector<MdpmDetection> plain = TrackBlob(p, 1.5, 240);
+  p.box_spread = 2;
+  const std::vector<MdpmDetection> spread = TrackBlob(p, 1.5, 240);
+  ASSERT_FALSE(plain.empty());
+  ASSERT_FALSE(spread.empty());
+  int plain_widest = 0, widest = 0;
+  for (const MdpmDetection& d : plain)
+    plain_widest = std::max(plain_widest, d.box.width);
+  for (const MdpmDetection& d : spread) {
+    // Frames whose newest value sits near the windows' means have no
+    // newest in-range window to spread from.
+    widest = std::max(widest, d.box.width);
+    EXPECT_LE(d.box.width, 5 * 30) << d.box;
+    EXPECT_GE(d.box.x, 420 - 120 - 30) << d.box;
+    EXPECT_LE(d.box.x + d.box.width, 420 + 120 + 30) << d.box;
+  }
+  EXPECT_EQ(plain_widest, 30);
+  EXPECT_GE(widest, 3 * 30);
 }
 
 TEST(MdpmTest, FrameSizeChangeRestartsTheSlide) {
