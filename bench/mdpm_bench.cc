@@ -2,7 +2,8 @@
 //
 // MDPM tracker speed on one core at 640x480 with p = 10 (the issue's
 // target: >= 1000 frames/s), on rendered frames of a swimming diver, for
-// the intensity feature and for a flipper colour range.
+// the intensity feature, for a flipper colour range and for the relative
+// intensity evidence chosen on val.
 
 #include <vector>
 
@@ -28,7 +29,8 @@ std::vector<cv::Mat> SwimmerFrames(int count) {
   auto simulation = sim::Simulation::Create(s);
   sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
   std::vector<cv::Mat> frames;
-  for (int f = 0; f < count; ++f) frames.push_back(renderer.Render(simulation->At(f), f, nullptr));
+  for (int f = 0; f < count; ++f)
+    frames.push_back(renderer.Render(simulation->At(f), f, nullptr));
   return frames;
 }
 
@@ -38,6 +40,12 @@ void BM_MdpmProcess(benchmark::State& state) {
   params.pool_size = 10;
   if (state.range(0) == 1) {
     params.colour = *perception::FlipperColourPreset("black");
+  } else if (state.range(0) == 2) {
+    // The configuration chosen on val (docs/mdpm.md).
+    params.relative = true;
+    params.min_departure = 3;
+    params.box_spread = 3;
+    params.threshold = 125;
   } else {
     // Dark windows: the black fins against the bright pool floor.
     params.range_high = 100;
@@ -45,15 +53,22 @@ void BM_MdpmProcess(benchmark::State& state) {
   perception::MdpmTracker tracker(params);
   int64_t frame = 0, detections = 0;
   for (auto _ : state) {
-    auto d = tracker.Process(frames[frame % frames.size()], absl::FromUnixMillis(frame * 100));
+    auto d = tracker.Process(frames[frame % frames.size()],
+                             absl::FromUnixMillis(frame * 100));
     detections += d.has_value();
     ++frame;
   }
   state.SetItemsProcessed(state.iterations());
   state.counters["detections"] = static_cast<double>(detections);
-  state.SetLabel(state.range(0) == 1 ? "640x480, p=10, colour range" : "640x480, p=10, intensity");
+  state.SetLabel(state.range(0) == 1   ? "640x480, p=10, colour range"
+                 : state.range(0) == 2 ? "640x480, p=10, relative intensity"
+                                       : "640x480, p=10, intensity");
 }
-BENCHMARK(BM_MdpmProcess)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_MdpmProcess)
+    ->Arg(0)
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 }  // namespace diverlink

@@ -192,6 +192,16 @@ void PathSearch::Run(const std::vector<std::vector<float>>& evidence,
     for (float e : evidence[t + 1]) best = std::max(best, e);
     reach_[t] = reach_[t + 1] + std::log(best) + max_log_transition_;
   }
+  // Evidence mostly takes two values (in range or not): the last logarithm
+  // is kept rather than taken again for each of the T x M entries.
+  float last_e = -1, last_log = 0;
+  auto log_of = [&](float e) {
+    if (e != last_e) {
+      last_e = e;
+      last_log = std::log(e);
+    }
+    return last_log;
+  };
   // A small slack keeps float rounding from pruning a path the bound ties.
   auto hopeless = [&](float score, int t) {
     return score + reach_[t] < bound - 1e-3f;
@@ -203,7 +213,7 @@ void PathSearch::Run(const std::vector<std::vector<float>>& evidence,
     return &entries_[t * stride + static_cast<size_t>(w) * pool_];
   };
   for (int w = 0; w < m_; ++w) {
-    const float s0 = std::log(evidence[0][w]);
+    const float s0 = log_of(evidence[0][w]);
     if (hopeless(s0, 0)) continue;
     *list(0, w) = {s0, -1, -1};
     counts_[w] = 1;
@@ -212,7 +222,7 @@ void PathSearch::Run(const std::vector<std::vector<float>>& evidence,
     for (int w = 0; w < m_; ++w) {
       Entry* mine = list(t, w);
       uint8_t& n = counts_[static_cast<size_t>(t) * m_ + w];
-      const float le = std::log(evidence[t][w]);
+      const float le = log_of(evidence[t][w]);
       for (const Incoming& in : incoming_[w]) {
         const Entry* prev = list(t - 1, in.source);
         const int prev_n = counts_[static_cast<size_t>(t - 1) * m_ + in.source];
@@ -287,6 +297,7 @@ MdpmTracker::MdpmTracker(const MdpmParams& params) : params_(params) {}
 
 void MdpmTracker::Reset() {
   values_.clear();
+  running_.clear();
   times_.clear();
   paths_.clear();
 }
@@ -362,6 +373,20 @@ std::optional<MdpmDetection> MdpmTracker::Process(const cv::Mat& bgr,
   if (bgr.size() != frame_size_) Configure(bgr.size());
   std::vector<float> values;
   WindowValues(bgr, values);
+  if (params_.relative) {
+    // Each value becomes its departure from the window's running mean
+    // over the frames before it (exponential, about T frames long). The
+    // mean is causal so that a frame's departures, hence its evidence,
+    // never change while it stays in the slide: last frame's paths remain
+    // tight bounds for the search.
+    if (running_.size() != values.size()) running_ = values;
+    const float alpha = 2.0f / (params_.slide_frames + 1);
+    for (size_t w = 0; w < values.size(); ++w) {
+      const float departure = values[w] - running_[w];
+      running_[w] += alpha * departure;
+      values[w] = departure;
+    }
+  }
   values_.push_back(std::move(values));
   times_.push_back(time);
   const int slide = params_.slide_frames;
@@ -381,23 +406,15 @@ std::optional<MdpmDetection> MdpmTracker::Process(const cv::Mat& bgr,
   const float low =
       params_.colour ? params_.min_share * 255.0f : params_.range_low;
   const float high = params_.colour ? 255.0f : params_.range_high;
-  // Relative evidence: each window's own background, its mean over the
-  // slide, is subtracted from its values (absolute: nothing is).
   const size_t m = values_.back().size();
-  background_.assign(m, 0.0f);
-  if (params_.relative) {
-    for (const std::vector<float>& frame : values_) {
-      for (size_t w = 0; w < m; ++w) background_[w] += frame[w] / slide;
-    }
-  }
   std::vector<std::vector<float>> evidence(slide);
   for (int t = 0; t < slide; ++t) {
     evidence[t].resize(m);
     for (size_t w = 0; w < m; ++w) {
       const float v = values_[t][w];
-      const bool in_range = params_.relative ? std::abs(v - background_[w]) >=
-                                                   params_.min_departure
-                                             : v >= low && v <= high;
+      const bool in_range = params_.relative
+                                ? std::abs(v) >= params_.min_departure
+                                : v >= low && v <= high;
       evidence[t][w] = in_range ? in : out;
     }
   }
@@ -421,10 +438,7 @@ std::optional<MdpmDetection> MdpmTracker::Process(const cv::Mat& bgr,
   best.bin_hz = static_cast<float>(fps / slide);
   std::vector<float> x(slide), detrended;
   for (const ScoredPath& path : paths) {
-    for (int t = 0; t < slide; ++t) {
-      const int w = path.windows[t];
-      x[t] = values_[t][w] - background_[w];
-    }
+    for (int t = 0; t < slide; ++t) x[t] = values_[t][path.windows[t]];
     detrended = x;
     Detrend(detrended);
     for (int k : bins) {

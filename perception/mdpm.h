@@ -17,7 +17,7 @@
 //
 // Two documented departures from the paper, off by default (MdpmParams):
 // relative evidence (a window is in range when its value departs from its
-// own mean over the slide, rather than when it lies in a fixed range R),
+// own running mean, rather than when it lies in a fixed range R),
 // and a box spread over the newest frame's in-range windows around the
 // trajectory's end. docs/mdpm.md has the validation numbers behind them.
 //
@@ -29,8 +29,8 @@
 // feature's values are shares x 255 on the same scale: a fin filling and
 // leaving a window swings them through the whole 0-255, so the same delta
 // is a far smaller flutter in share than in grey levels. With relative
-// evidence the values are departures from each window's slide mean; the
-// detrending removes any constant, so the scale is the same.
+// evidence the values are departures from each window's running mean, on
+// the same scale.
 //
 // An MdpmTracker keeps the last T frames of window values; it is not
 // thread-safe (one per session).
@@ -89,8 +89,9 @@ struct MdpmParams {
   std::optional<HsvRange> colour;
   float min_share = 0.2f;
   // Relative evidence: instead of the absolute range R, a window is in
-  // range when its value departs from its own mean over the slide by at
-  // least `min_departure` (on the value's 0-255 scale, either way), and
+  // range when its value departs from its own running mean (exponential,
+  // weight 2 / (T + 1), over the frames before) by at least
+  // `min_departure` (on the value's 0-255 scale, either way), and
   // trajectories are scored on those departures. Water that merely looks
   // like the fins (dark reef water for black fins, a bright floor for
   // white ones) stays put and never departs; a fin sweeping through a
@@ -123,8 +124,8 @@ struct MdpmDetection {
   float confidence = 0;    // score / (score + threshold), in (0, 1).
   float frequency_hz = 0;  // The band bin of the best amplitude.
   // The trajectory: one window index per frame of the slide, oldest first,
-  // and its values (with relative evidence, less each window's mean over
-  // the slide).
+  // and its values (with relative evidence, departures from each window's
+  // running mean).
   std::vector<int> windows;
   std::vector<float> values;
   // The amplitude spectrum |X[k]| of the detrended values, k = 0 .. T/2,
@@ -234,9 +235,9 @@ class MdpmTracker {
   // Per frame of the slide: window values and capture time.
   std::deque<std::vector<float>> values_;
   std::deque<absl::Time> times_;
-  // Per window: the mean value over the slide with relative evidence, else
-  // 0.
-  std::vector<float> background_;
+  // With relative evidence, values_ holds departures, and this each
+  // window's running mean.
+  std::vector<float> running_;
   // Scratch.
   cv::Mat small_, gray_, hsv_, mask_;
 };

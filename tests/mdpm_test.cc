@@ -313,7 +313,7 @@ TEST(MdpmTest, RelativeEvidenceFindsTheFlutterWhateverItsLevel) {
   const cv::Point2f centre(d.box.x + d.box.width * 0.5f,
                            d.box.y + d.box.height * 0.5f);
   EXPECT_LT(cv::norm(centre - cv::Point2f(420, 300)), 30) << d.box;
-  // The values are departures from the windows' slide means, not levels
+  // The values are departures from the windows' running means, not levels
   // near 200.
   for (float v : d.values) EXPECT_LT(std::abs(v), 60) << v;
 }
