@@ -3,8 +3,18 @@
 # detectors (MDPM, ONNX networks through OpenCV DNN) and the box tracker.
 diverlink_proto_library(diverlink_detector_model_proto PROTOS perception/detector_model.proto
   PROTO_ROOT ${PROJECT_SOURCE_DIR})
+
+# Compile the shipped default model into the library (builtin_models.h).
+set(DIVER_COMPACT_DIR ${PROJECT_SOURCE_DIR}/models/diver-compact)
+file(READ ${DIVER_COMPACT_DIR}/model.textproto DIVER_COMPACT_DESCRIPTION)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${DIVER_COMPACT_DIR}/model.textproto)
+configure_file(builtin_models.cc.in ${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc @ONLY)
+set_source_files_properties(${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc
+  PROPERTIES OBJECT_DEPENDS ${DIVER_COMPACT_DIR}/model.onnx)
+
 add_library(diverlink_perception STATIC
-  image_decoder.cc mdpm.cc box_tracker.cc detector_outputs.cc onnx_detector.cc)
+  image_decoder.cc mdpm.cc mdpm_detector.cc box_tracker.cc detector_outputs.cc onnx_detector.cc
+  ${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc)
 target_include_directories(diverlink_perception PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_perception PUBLIC diverlink_detector_model_proto ${OpenCV_LIBS} Eigen3::Eigen absl::status absl::statusor absl::strings absl::time
   PRIVATE diverlink_common diverlink_warnings)

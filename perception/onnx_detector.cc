@@ -96,34 +96,47 @@ absl::Status ValidateDetectorModel(const DetectorModel& m) {
 
 absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> LoadDetectorModel(
     const std::string& path) {
-  auto model = std::make_shared<LoadedDetectorModel>();
-  model->source = path;
-  if (absl::Status s = ReadTextProtoFile(path, model->description); !s.ok())
+  std::string text;
+  if (absl::Status s = ReadTextFile(path, text); !s.ok()) return s;
+  DetectorModel description;
+  if (absl::Status s = ParseTextProto(text, path, description); !s.ok())
     return s;
-  if (absl::Status s = ValidateDetectorModel(model->description); !s.ok())
+  if (absl::Status s = ValidateDetectorModel(description); !s.ok())
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
   const std::filesystem::path onnx_path =
-      std::filesystem::path(path).parent_path() /
-      model->description.onnx_file();
+      std::filesystem::path(path).parent_path() / description.onnx_file();
   std::ifstream in(onnx_path, std::ios::binary);
   if (!in) {
     return absl::NotFoundError(
         absl::StrCat(path, ": onnx_file: cannot read ", onnx_path.string()));
   }
-  model->onnx.assign(std::istreambuf_iterator<char>(in), {});
+  std::vector<uchar> onnx(std::istreambuf_iterator<char>(in), {});
+  return MakeDetectorModel(std::move(description), path, std::move(onnx));
+}
+
+absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> MakeDetectorModel(
+    DetectorModel description, std::string source, std::vector<uchar> onnx) {
+  if (absl::Status s = ValidateDetectorModel(description); !s.ok())
+    return absl::InvalidArgumentError(absl::StrCat(source, ": ", s.message()));
+  auto model = std::make_shared<LoadedDetectorModel>();
+  model->description = std::move(description);
+  model->source = std::move(source);
+  model->onnx = std::move(onnx);
   absl::StatusOr<cv::dnn::Net> net = BuildNet(*model);
   if (!net.ok()) return net.status();
+  const OutputLayout layout = model->description.layout();
   const std::vector<std::string> names = OutputNames(model->description, *net);
-  if (names.size() != OutputsOf(model->description.layout())) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        path, ": ", OutputLayout_Name(model->description.layout()), " reads ",
-        OutputsOf(model->description.layout()), " outputs, the network has ",
-        names.size(), " (", absl::StrJoin(names, ", "), ")"));
+  if (names.size() != OutputsOf(layout)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(model->source, ": ", OutputLayout_Name(layout), " reads ",
+                     OutputsOf(layout), " outputs, the network has ",
+                     names.size(), " (", absl::StrJoin(names, ", "), ")"));
   }
   for (const std::string& name : names) {
     if (net->getLayerId(name) < 0) {
       return absl::InvalidArgumentError(absl::StrCat(
-          path, ": output_names: the network has no output \"", name, "\""));
+          model->source, ": output_names: the network has no output \"", name,
+          "\""));
     }
   }
   return model;

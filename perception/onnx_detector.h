@@ -38,6 +38,12 @@ struct LoadedDetectorModel {
 absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> LoadDetectorModel(
     const std::string& path);
 
+// A model from a parsed description and the network's bytes (e.g. a model
+// compiled into the binary), with LoadDetectorModel's checks; `source`
+// names it in messages.
+absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> MakeDetectorModel(
+    DetectorModel description, std::string source, std::vector<uchar> onnx);
+
 // INVALID_ARGUMENT naming the first bad field of a description.
 absl::Status ValidateDetectorModel(const DetectorModel& model);
 
