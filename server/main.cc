@@ -47,6 +47,11 @@ ABSL_FLAG(int64_t, max_frame_bytes, 8 << 20,
           "Largest encoded image per frame, in bytes.");
 ABSL_FLAG(absl::Duration, shutdown_grace, absl::Seconds(5),
           "On SIGINT/SIGTERM, streams get this long to finish.");
+ABSL_FLAG(std::string, diver_model, "",
+          "CNN diver detector model description (detector_model.proto); "
+          "empty: the built-in models/diver-compact.");
+ABSL_FLAG(int, perception_threads, 1,
+          "Threads OpenCV may use for one frame's inference.");
 ABSL_FLAG(std::string, port_file, "",
           "Write the first bound address's port to this file once serving (for "
           "scripts).");
@@ -106,6 +111,8 @@ absl::StatusOr<ServerOptions> OptionsFromFlags() {
   OverrideIfGiven(FLAGS_session_ttl, options.session_ttl);
   OverrideIfGiven(FLAGS_max_frame_bytes, options.max_frame_bytes);
   OverrideIfGiven(FLAGS_shutdown_grace, options.shutdown_grace);
+  OverrideIfGiven(FLAGS_diver_model, options.diver_model);
+  OverrideIfGiven(FLAGS_perception_threads, options.perception_threads);
   return options;
 }
 

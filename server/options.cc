@@ -65,6 +65,14 @@ absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
   }
   if (config.has_shutdown_grace())
     options.shutdown_grace = FromProto(config.shutdown_grace());
+  if (config.has_diver_model()) {
+    std::filesystem::path file(config.diver_model());
+    if (!file.empty() && file.is_relative()) file = dir / file;
+    options.diver_model = file.string();
+  }
+  if (config.has_perception_threads()) {
+    options.perception_threads = static_cast<int>(config.perception_threads());
+  }
   if (absl::Status s = ValidateOptions(options); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
   }
@@ -95,6 +103,8 @@ absl::Status ValidateOptions(const ServerOptions& o) {
     return bad("max_watchers_per_session: must be >= 0");
   if (o.watch_queue_size < 1)
     return bad("watch_queue_size: must be at least 1");
+  if (o.perception_threads < 1 || o.perception_threads > 64)
+    return bad("perception_threads: must be 1-64");
   if (o.shutdown_grace < absl::ZeroDuration())
     return bad("shutdown_grace: must be >= 0");
   return absl::OkStatus();

@@ -36,6 +36,9 @@ struct ServerOptions {
   int max_watchers_per_session = 8;
   int watch_queue_size = 64;
   absl::Duration shutdown_grace = absl::Seconds(5);
+  // A detector_model.proto description; empty: the built-in diver model.
+  std::string diver_model;
+  int perception_threads = 1;
 };
 
 // Reads a config file over `options`: fields the file sets replace those in

@@ -16,6 +16,8 @@
 #include "grpcpp/health_check_service_interface.h"
 #include "grpcpp/security/server_credentials.h"
 #include "grpcpp/server_builder.h"
+#include "opencv2/core/utility.hpp"
+#include "perception/builtin_models.h"
 #include "server/log.h"
 
 namespace diverlink::server {
@@ -74,6 +76,16 @@ absl::StatusOr<SessionDefaults> LoadSessionDefaults(
   d.image_limits.max_height = options.max_image_height;
   d.max_watchers = options.max_watchers_per_session;
   d.watch_queue_size = options.watch_queue_size;
+  auto model =
+      options.diver_model.empty()
+          ? perception::LoadBuiltinDetectorModel(perception::kDefaultDiverModel)
+          : perception::LoadDetectorModel(options.diver_model);
+  if (!model.ok()) {
+    return absl::Status(
+        model.status().code(),
+        absl::StrCat("setting diver_model: ", model.status().message()));
+  }
+  d.diver_model = *std::move(model);
   return d;
 }
 
@@ -88,6 +100,9 @@ absl::StatusOr<std::unique_ptr<DiverLinkServer>> DiverLinkServer::Start(
   if (absl::Status s = ValidateOptions(options); !s.ok()) return s;
   auto defaults = LoadSessionDefaults(options);
   if (!defaults.ok()) return defaults.status();
+  // OpenCV's pool is process-wide: it bounds each frame's inference, while
+  // concurrent sessions run on their own stream threads.
+  cv::setNumThreads(options.perception_threads);
 
   std::unique_ptr<DiverLinkServer> server(
       new DiverLinkServer(options, *std::move(defaults)));

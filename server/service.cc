@@ -24,6 +24,12 @@ grpc::Status Draining() {
       "the server is shutting down; reconnect to resume the session");
 }
 
+// One image has no history to track over: its boxes are reported as found.
+SessionDefaults Untracked(SessionDefaults defaults) {
+  defaults.track_divers = false;
+  return defaults;
+}
+
 }  // namespace
 
 class DiverLinkService::StreamScope {
@@ -51,7 +57,8 @@ bool DiverLinkService::WaitForStreamsToEnd(absl::Time deadline) {
 
 DiverLinkService::DiverLinkService(SessionRegistry& registry,
                                    SessionDefaults analysis_defaults)
-    : registry_(registry), analysis_defaults_(std::move(analysis_defaults)) {}
+    : registry_(registry),
+      analysis_defaults_(Untracked(std::move(analysis_defaults))) {}
 
 grpc::Status DiverLinkService::StreamSession(
     grpc::ServerContext* context,

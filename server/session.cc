@@ -7,7 +7,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "opencv2/imgproc.hpp"
+#include "perception/mdpm_detector.h"
 #include "server/convert.h"
+#include "server/log.h"
 
 namespace diverlink::server {
 namespace {
@@ -15,7 +17,8 @@ namespace {
 constexpr size_t kRecentInstructions = 8;
 constexpr size_t kFrameRateWindow = 32;
 
-absl::Status CheckPipelines(const v1::PipelineConfig& p) {
+absl::Status CheckPipelines(const v1::PipelineConfig& p,
+                            const SessionDefaults& defaults) {
   if (!v1::DiverDetector_IsValid(p.diver_detector())) {
     return absl::InvalidArgumentError(absl::StrCat(
         "pipelines.diver_detector: unknown value ", p.diver_detector()));
@@ -31,10 +34,10 @@ absl::Status CheckPipelines(const v1::PipelineConfig& p) {
   }
   // Only the pipelines this server version provides are accepted, so that a
   // robot never streams believing a detector runs when it does not.
-  if (p.diver_detector() == v1::DIVER_DETECTOR_CNN) {
-    return absl::UnimplementedError(absl::StrCat(
-        "diver detector ", v1::DiverDetector_Name(p.diver_detector()),
-        " is not available in this server; use DIVER_DETECTOR_NONE"));
+  if (p.diver_detector() == v1::DIVER_DETECTOR_CNN && !defaults.diver_model) {
+    return absl::UnimplementedError(
+        "diver detector DIVER_DETECTOR_CNN: this server has no diver model; "
+        "use DIVER_DETECTOR_MDPM or DIVER_DETECTOR_NONE");
   }
   if (p.gesture_recognizer() != v1::GESTURE_RECOGNIZER_UNSPECIFIED &&
       p.gesture_recognizer() != v1::GESTURE_RECOGNIZER_NONE) {
@@ -54,10 +57,12 @@ absl::Status CheckPipelines(const v1::PipelineConfig& p) {
 }
 
 // The pipelines a session actually runs, with the server's defaults filled in.
-v1::PipelineConfig EffectivePipelines(const v1::PipelineConfig& requested) {
+v1::PipelineConfig EffectivePipelines(const v1::PipelineConfig& requested,
+                                      const SessionDefaults& defaults) {
   v1::PipelineConfig p = requested;
   if (p.diver_detector() == v1::DIVER_DETECTOR_UNSPECIFIED) {
-    p.set_diver_detector(v1::DIVER_DETECTOR_NONE);
+    p.set_diver_detector(defaults.diver_model ? v1::DIVER_DETECTOR_CNN
+                                              : v1::DIVER_DETECTOR_NONE);
   }
   if (p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_UNSPECIFIED) {
     p.set_gesture_recognizer(v1::GESTURE_RECOGNIZER_NONE);
@@ -102,12 +107,12 @@ absl::StatusOr<perception::MdpmParams> MdpmParamsFrom(
   return p;
 }
 
-void SetBox(const cv::Rect& r, int width, int height, v1::BoundingBox& px,
+void SetBox(const cv::Rect2f& r, int width, int height, v1::BoundingBox& px,
             v1::BoundingBox& normalized) {
-  px.set_x_min(static_cast<float>(r.x));
-  px.set_y_min(static_cast<float>(r.y));
-  px.set_x_max(static_cast<float>(r.x + r.width));
-  px.set_y_max(static_cast<float>(r.y + r.height));
+  px.set_x_min(r.x);
+  px.set_y_min(r.y);
+  px.set_x_max(r.x + r.width);
+  px.set_y_max(r.y + r.height);
   normalized.set_x_min(px.x_min() / static_cast<float>(width));
   normalized.set_y_min(px.y_min() / static_cast<float>(height));
   normalized.set_x_max(px.x_max() / static_cast<float>(width));
@@ -119,7 +124,8 @@ void SetBox(const cv::Rect& r, int width, int height, v1::BoundingBox& px,
 absl::StatusOr<std::shared_ptr<Session>> Session::Create(
     std::string id, const v1::OpenSession& open,
     const SessionDefaults& defaults, absl::Time now) {
-  if (absl::Status s = CheckPipelines(open.pipelines()); !s.ok()) return s;
+  if (absl::Status s = CheckPipelines(open.pipelines(), defaults); !s.ok())
+    return s;
 
   const v1::DecoderConfig& dc = open.decoder();
   std::string grammar_name;
@@ -160,26 +166,37 @@ absl::StatusOr<std::shared_ptr<Session>> Session::Create(
     }
     if (t > absl::ZeroDuration()) options.abandon_timeout = t;
   }
-  std::unique_ptr<perception::MdpmTracker> mdpm;
-  if (open.pipelines().diver_detector() == v1::DIVER_DETECTOR_MDPM) {
-    auto params = MdpmParamsFrom(open.pipelines().mdpm());
-    if (!params.ok()) return params.status();
-    mdpm = std::make_unique<perception::MdpmTracker>(*params);
+  std::unique_ptr<perception::DiverDetector> detector;
+  switch (EffectivePipelines(open.pipelines(), defaults).diver_detector()) {
+    case v1::DIVER_DETECTOR_MDPM: {
+      auto params = MdpmParamsFrom(open.pipelines().mdpm());
+      if (!params.ok()) return params.status();
+      detector = std::make_unique<perception::MdpmDiverDetector>(*params);
+      break;
+    }
+    case v1::DIVER_DETECTOR_CNN: {
+      auto cnn = perception::OnnxDetector::Create(defaults.diver_model);
+      if (!cnn.ok()) return cnn.status();
+      detector = *std::move(cnn);
+      break;
+    }
+    default:
+      break;
   }
-  return std::shared_ptr<Session>(
-      new Session(std::move(id), open, std::move(grammar_name),
-                  std::move(grammar), options, std::move(mdpm), defaults, now));
+  return std::shared_ptr<Session>(new Session(
+      std::move(id), open, std::move(grammar_name), std::move(grammar), options,
+      std::move(detector), defaults, now));
 }
 
 Session::Session(std::string id, const v1::OpenSession& open,
                  std::string grammar_name,
                  std::shared_ptr<const fsm::Grammar> grammar,
                  fsm::DecoderOptions options,
-                 std::unique_ptr<perception::MdpmTracker> mdpm,
+                 std::unique_ptr<perception::DiverDetector> diver_detector,
                  const SessionDefaults& defaults, absl::Time now)
     : id_(std::move(id)),
       robot_(open.robot()),
-      pipelines_(EffectivePipelines(open.pipelines())),
+      pipelines_(EffectivePipelines(open.pipelines(), defaults)),
       grammar_name_(std::move(grammar_name)),
       max_frame_bytes_(defaults.max_frame_bytes),
       image_limits_(defaults.image_limits),
@@ -187,7 +204,15 @@ Session::Session(std::string id, const v1::OpenSession& open,
       watch_queue_size_(defaults.watch_queue_size),
       create_time_(now),
       decoder_(std::move(grammar), options),
-      mdpm_(std::move(mdpm)) {}
+      diver_detector_(std::move(diver_detector)) {
+  // MDPM reports one trajectory per frame and is its own tracker; box
+  // detectors on a stream get the Kalman tracker.
+  if (diver_detector_ && !diver_detector_->needs_sequence() &&
+      defaults.track_divers) {
+    box_tracker_ =
+        std::make_unique<perception::BoxTracker>(defaults.box_tracker);
+  }
+}
 
 Session::~Session() { Close(); }
 
@@ -318,20 +343,47 @@ void Session::ProcessFrame(const v1::Frame& frame, absl::Time received,
 
 void Session::DetectDiver(const cv::Mat& image, absl::Time capture_time,
                           v1::FrameResult& result) {
-  if (!mdpm_) return;
+  if (!diver_detector_) return;
   const absl::Time start = absl::Now();
   cv::Mat bgr = image;
   if (image.channels() == 1) cv::cvtColor(image, bgr, cv::COLOR_GRAY2BGR);
-  if (std::optional<perception::MdpmDetection> d =
-          mdpm_->Process(bgr, capture_time)) {
-    v1::DiverDetection* diver = result.add_divers();
-    SetBox(d->box, image.cols, image.rows, *diver->mutable_box(),
-           *diver->mutable_normalized_box());
-    diver->set_object_class(v1::DiverDetection::DIVER);
-    diver->set_confidence(d->confidence);
-    diver->set_source(v1::DETECTION_SOURCE_MDPM);
-    // MDPM follows one diver: its detections form one track.
-    diver->set_track_id(1);
+  absl::StatusOr<std::vector<perception::Detection>> found =
+      diver_detector_->Detect(bgr, capture_time);
+  if (!found.ok()) {
+    // The frame itself was good (the decoder still runs on it); the model
+    // failed. Nothing is reported rather than a stale box.
+    LOG_ERROR("session ", id_,
+              ": diver detection failed: ", found.status().ToString());
+    return;
+  }
+  const bool mdpm = pipelines_.diver_detector() == v1::DIVER_DETECTOR_MDPM;
+  auto add = [&](const cv::Rect2f& box, perception::ObjectClass object_class,
+                 float confidence, v1::DetectionSource source,
+                 uint32_t track_id) {
+    v1::DiverDetection* d = result.add_divers();
+    SetBox(box, image.cols, image.rows, *d->mutable_box(),
+           *d->mutable_normalized_box());
+    d->set_object_class(object_class == perception::ObjectClass::kRobot
+                            ? v1::DiverDetection::ROBOT
+                            : v1::DiverDetection::DIVER);
+    d->set_confidence(confidence);
+    d->set_source(source);
+    d->set_track_id(track_id);
+  };
+  if (box_tracker_) {
+    for (const perception::Track& t :
+         box_tracker_->Update(*found, capture_time, image.size())) {
+      add(t.box, t.object_class, t.confidence,
+          t.coasting ? v1::DETECTION_SOURCE_TRACKER : v1::DETECTION_SOURCE_CNN,
+          t.id);
+    }
+  } else {
+    for (const perception::Detection& d : *found) {
+      // MDPM follows one diver: its detections form one track.
+      add(d.box, d.object_class, d.confidence,
+          mdpm ? v1::DETECTION_SOURCE_MDPM : v1::DETECTION_SOURCE_CNN,
+          mdpm ? 1 : 0);
+    }
   }
   ToProto(absl::Now() - start,
           *result.mutable_timings()->mutable_diver_detection());

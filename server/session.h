@@ -25,8 +25,10 @@
 #include "absl/time/time.h"
 #include "diverlink/v1/diverlink.pb.h"
 #include "fsm/decoder.h"
+#include "perception/box_tracker.h"
+#include "perception/diver_detector.h"
 #include "perception/image_decoder.h"
-#include "perception/mdpm.h"
+#include "perception/onnx_detector.h"
 #include "server/watch_queue.h"
 
 namespace diverlink::server {
@@ -40,6 +42,13 @@ struct SessionDefaults {
   perception::ImageLimits image_limits;
   int max_watchers = 8;
   int watch_queue_size = 64;
+  // The CNN diver detector's model (null: no CNN; sessions then detect no
+  // divers unless they ask for MDPM).
+  std::shared_ptr<const perception::LoadedDetectorModel> diver_model;
+  perception::BoxTrackerParams box_tracker;
+  // Streams report the box tracker's stable boxes and track ids; one-image
+  // analysis (false) reports the detector's boxes as they are.
+  bool track_divers = true;
 };
 
 class Session {
@@ -90,7 +99,7 @@ class Session {
   Session(std::string id, const v1::OpenSession& open, std::string grammar_name,
           std::shared_ptr<const fsm::Grammar> grammar,
           fsm::DecoderOptions options,
-          std::unique_ptr<perception::MdpmTracker> mdpm,
+          std::unique_ptr<perception::DiverDetector> diver_detector,
           const SessionDefaults& defaults, absl::Time now);
 
   absl::Status CheckFrame(const v1::Frame& frame) const
@@ -114,8 +123,11 @@ class Session {
 
   mutable absl::Mutex mu_;
   fsm::Decoder decoder_ ABSL_GUARDED_BY(mu_);
-  // The diver detector's per-session state (null: none runs).
-  std::unique_ptr<perception::MdpmTracker> mdpm_ ABSL_GUARDED_BY(mu_);
+  // The diver detector (null: none runs) and, for box detectors on a
+  // stream, the tracker over its boxes (null: boxes reported as detected).
+  std::unique_ptr<perception::DiverDetector> diver_detector_
+      ABSL_GUARDED_BY(mu_);
+  std::unique_ptr<perception::BoxTracker> box_tracker_ ABSL_GUARDED_BY(mu_);
   std::optional<uint64_t> last_sequence_ ABSL_GUARDED_BY(mu_);
   absl::Time last_capture_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   absl::Time last_frame_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();

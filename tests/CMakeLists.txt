@@ -33,6 +33,9 @@ target_link_libraries(diverlink_test_support PUBLIC absl::statusor absl::time PR
 diverlink_test(server_integration_test server_integration_test.cc
   diverlink_test_support diverlink_client diverlink_test_grpc_proto diverlink_sim ${OpenCV_LIBS})
 add_dependencies(server_integration_test diverlinkd)
+# GCC 12's -Wrestrict misfires inside gtest's printing of protobuf messages
+# (GCC bug 105329, std::string operator+ inlined).
+target_compile_options(server_integration_test PRIVATE -Wno-restrict)
 
 # The independent client: Debian's python3-grpcio, with stubs generated at
 # test time from the same .proto.

@@ -15,6 +15,7 @@
 #include "gtest/gtest.h"
 #include "opencv2/core.hpp"
 #include "opencv2/imgproc.hpp"
+#include "perception/builtin_models.h"
 
 namespace diverlink::perception {
 namespace {
@@ -159,6 +160,19 @@ TEST(OnnxDetectorTest, ShippedModelFindsNothingInEmptyWaterAndIsStateless) {
   const cv::Mat grey(480, 640, CV_8UC1, cv::Scalar(0));
   EXPECT_EQ((*detector)->Detect(grey, absl::Now()).status().code(),
             absl::StatusCode::kInvalidArgument);
+}
+
+TEST(BuiltinModelTest, TheShippedModelIsCompiledInUnchanged) {
+  auto builtin = LoadBuiltinDetectorModel(kDefaultDiverModel);
+  ASSERT_TRUE(builtin.ok()) << builtin.status();
+  EXPECT_EQ((*builtin)->source, "builtin:diver-compact");
+  auto files = LoadDetectorModel(kShippedModel);
+  ASSERT_TRUE(files.ok()) << files.status();
+  EXPECT_EQ((*builtin)->onnx, (*files)->onnx);
+  EXPECT_EQ((*builtin)->description.DebugString(),
+            (*files)->description.DebugString());
+  EXPECT_EQ(LoadBuiltinDetectorModel("yolo").status().code(),
+            absl::StatusCode::kNotFound);
 }
 
 // A copy of the shipped description with one line replaced, in a temporary

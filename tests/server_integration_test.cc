@@ -7,6 +7,7 @@
 
 #include <fstream>
 #include <memory>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -452,9 +453,11 @@ TEST_F(ServerTest, OpenErrorsAreClear) {
   }
   {
     v1::OpenSession o;
-    o.mutable_pipelines()->set_diver_detector(v1::DIVER_DETECTOR_CNN);
+    o.mutable_pipelines()->set_gesture_recognizer(
+        v1::GESTURE_RECOGNIZER_REGION_CNN);
     cases.push_back({"unavailable pipeline", o,
-                     absl::StatusCode::kUnimplemented, "DIVER_DETECTOR_CNN"});
+                     absl::StatusCode::kUnimplemented,
+                     "GESTURE_RECOGNIZER_REGION_CNN"});
   }
   {
     v1::OpenSession o;
@@ -687,11 +690,12 @@ TEST_F(ServerTest, AnalyzeImageDecodesOneImage) {
   EXPECT_THAT(s.error_message(), HasSubstr("sequence"));
 }
 
-TEST_F(ServerTest, MdpmSessionGetsDiverBoxesOfASyntheticSwimmer) {
+// A diver swimming away from the camera in the pool, 3 m ahead, at 10 fps.
+sim::Scenario PoolSwimmer(int frames) {
   sim::Scenario scenario;
   scenario.set_preset("pool");
   scenario.set_seed(2);
-  scenario.set_frames(45);
+  scenario.set_frames(frames);
   scenario.set_fps(10);
   scenario.mutable_camera()->mutable_position()->set_z(-1.6f);
   sim::Swimmer* swimmer = scenario.add_swimmer();
@@ -700,7 +704,91 @@ TEST_F(ServerTest, MdpmSessionGetsDiverBoxesOfASyntheticSwimmer) {
   swimmer->set_kick_hz(1.5f);
   swimmer->set_speed_mps(0.2f);
   swimmer->set_fins("yellow");
-  auto simulation = sim::Simulation::Create(scenario);
+  return scenario;
+}
+
+std::string Jpeg(const cv::Mat& image) {
+  std::vector<uchar> jpeg;
+  cv::imencode(".jpg", image, jpeg, {cv::IMWRITE_JPEG_QUALITY, 90});
+  return std::string(jpeg.begin(), jpeg.end());
+}
+
+cv::Rect2f ToRect(const v1::BoundingBox& b) {
+  return cv::Rect2f(b.x_min(), b.y_min(), b.x_max() - b.x_min(),
+                    b.y_max() - b.y_min());
+}
+
+float Iou(const cv::Rect2f& a, const cv::Rect2f& b) {
+  const float inter = (a & b).area();
+  return inter / (a.area() + b.area() - inter);
+}
+
+TEST_F(ServerTest, DefaultSessionDetectsAndTracksASyntheticDiver) {
+  auto simulation = sim::Simulation::Create(PoolSwimmer(30));
+  ASSERT_TRUE(simulation.ok()) << simulation.status();
+  sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
+  v1::OpenSession open;
+  open.set_session_id("cnn-swimmer");
+  auto stream = SessionStream::Open(*stub_, open, absl::Seconds(60));
+  ASSERT_TRUE(stream.ok()) << stream.status();
+  // The server's default detector is the CNN with the box tracker.
+  EXPECT_EQ((*stream)->opened().session().pipelines().diver_detector(),
+            v1::DIVER_DETECTOR_CNN);
+  int tracked = 0, on_the_diver = 0;
+  std::set<uint32_t> track_ids;
+  for (int f = 0; f < simulation->frames(); ++f) {
+    sim::FrameTruth truth;
+    const cv::Mat image = renderer.Render(simulation->At(f), f, &truth);
+    v1::Frame frame;
+    frame.set_sequence(static_cast<uint64_t>(f) + 1);
+    *frame.mutable_capture_time() =
+        google::protobuf::util::TimeUtil::MillisecondsToTimestamp(
+            1'800'000'000'000 + f * 100);
+    frame.mutable_image()->set_encoding(v1::Image::JPEG);
+    frame.mutable_image()->set_data(Jpeg(image));
+    auto r = (*stream)->Send(frame);
+    ASSERT_TRUE(r.ok()) << r.status();
+    ASSERT_EQ(r->status().code(), 0) << r->status().message();
+    for (const v1::DiverDetection& d : r->divers()) {
+      if (d.object_class() != v1::DiverDetection::DIVER) continue;
+      ++tracked;
+      track_ids.insert(d.track_id());
+      EXPECT_NE(d.track_id(), 0u) << "streams report tracked boxes";
+      EXPECT_TRUE(d.source() == v1::DETECTION_SOURCE_CNN ||
+                  d.source() == v1::DETECTION_SOURCE_TRACKER);
+      const cv::Rect2f label(truth.divers[0].box);
+      if (Iou(ToRect(d.box()), label) >= 0.5f) ++on_the_diver;
+    }
+  }
+  // The tracker confirms a track on its third consecutive detection.
+  EXPECT_GE(tracked, 20) << "of 30 frames";
+  EXPECT_GE(on_the_diver, tracked * 8 / 10);
+  EXPECT_EQ(track_ids.size(), 1u) << "one diver, one track";
+}
+
+TEST_F(ServerTest, AnalyzeImageFindsTheDiverInOneFrame) {
+  auto simulation = sim::Simulation::Create(PoolSwimmer(1));
+  ASSERT_TRUE(simulation.ok()) << simulation.status();
+  sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
+  sim::FrameTruth truth;
+  const cv::Mat image = renderer.Render(simulation->At(0), 0, &truth);
+  grpc::ClientContext ctx;
+  v1::AnalyzeImageRequest req;
+  req.mutable_image()->set_encoding(v1::Image::JPEG);
+  req.mutable_image()->set_data(Jpeg(image));
+  v1::AnalyzeImageResponse resp;
+  ASSERT_TRUE(stub_->AnalyzeImage(&ctx, req, &resp).ok());
+  ASSERT_GE(resp.divers_size(), 1);
+  const v1::DiverDetection& d = resp.divers(0);
+  EXPECT_EQ(d.object_class(), v1::DiverDetection::DIVER);
+  EXPECT_EQ(d.source(), v1::DETECTION_SOURCE_CNN);
+  EXPECT_EQ(d.track_id(), 0u) << "one image is not tracked";
+  EXPECT_GE(Iou(ToRect(d.box()), cv::Rect2f(truth.divers[0].box)), 0.5f);
+  EXPECT_GT(resp.timings().diver_detection().nanos(), 0);
+}
+
+TEST_F(ServerTest, MdpmSessionGetsDiverBoxesOfASyntheticSwimmer) {
+  auto simulation = sim::Simulation::Create(PoolSwimmer(45));
   ASSERT_TRUE(simulation.ok()) << simulation.status();
   sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
 
@@ -716,15 +804,13 @@ TEST_F(ServerTest, MdpmSessionGetsDiverBoxesOfASyntheticSwimmer) {
   for (int f = 0; f < simulation->frames(); ++f) {
     sim::FrameTruth truth;
     const cv::Mat image = renderer.Render(simulation->At(f), f, &truth);
-    std::vector<uchar> jpeg;
-    cv::imencode(".jpg", image, jpeg, {cv::IMWRITE_JPEG_QUALITY, 90});
     v1::Frame frame;
     frame.set_sequence(static_cast<uint64_t>(f) + 1);
     *frame.mutable_capture_time() =
         google::protobuf::util::TimeUtil::MillisecondsToTimestamp(
             1'800'000'000'000 + f * 100);
     frame.mutable_image()->set_encoding(v1::Image::JPEG);
-    frame.mutable_image()->set_data(std::string(jpeg.begin(), jpeg.end()));
+    frame.mutable_image()->set_data(Jpeg(image));
     auto r = (*stream)->Send(frame);
     ASSERT_TRUE(r.ok()) << r.status();
     ASSERT_EQ(r->status().code(), 0) << r->status().message();
@@ -964,6 +1050,15 @@ TEST(ServerStartupTest, OutOfRangeSettingIsNamed) {
       {"--listen=127.0.0.1:0", "--hold_frames=0"}, absl::Seconds(20));
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_THAT(r.log, HasSubstr("hold_frames"));
+}
+
+TEST(ServerStartupTest, UnreadableDiverModelStopsTheServerNamingIt) {
+  testing::ExitResult r = testing::RunDiverlinkdToExit(
+      {"--listen=127.0.0.1:0", "--diver_model=/nonexistent/model.textproto"},
+      absl::Seconds(20));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.log, HasSubstr("setting diver_model"));
+  EXPECT_THAT(r.log, HasSubstr("/nonexistent/model.textproto"));
 }
 
 TEST(ServerStartupTest, AddressInUseIsReported) {
