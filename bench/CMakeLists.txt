@@ -28,3 +28,8 @@ target_link_libraries(mdpm_bench PRIVATE diverlink_perception diverlink_sim benc
 add_executable(box_tracker_bench box_tracker_bench.cc)
 target_link_libraries(box_tracker_bench PRIVATE diverlink_perception benchmark::benchmark
                       diverlink_warnings)
+
+# The ONNX diver detectors, JPEG decode included.
+add_executable(detector_bench detector_bench.cc)
+target_link_libraries(detector_bench PRIVATE diverlink_perception diverlink_sim benchmark::benchmark
+                      diverlink_warnings)

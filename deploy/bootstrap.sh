@@ -11,6 +11,7 @@ packages=(
   libopencv-dev libeigen3-dev libabsl-dev
   libgtest-dev libgmock-dev googletest libbenchmark-dev
   python3 python3-grpcio python3-grpc-tools python3-protobuf
+  python3-numpy python3-opencv python3-torch python3-onnx
   clang-format
 )
 

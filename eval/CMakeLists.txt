@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: Apache-2.0
 # Evaluation tools: diverlink-eval (for now the MDPM tracker's accuracy on
 # synthetic and real frames; see README.md and ../docs/mdpm.md).
-add_library(diverlink_eval STATIC mdpm_eval.cc mdpm_figure.cc mdpm_metrics.cc)
+add_library(diverlink_eval STATIC diver_eval.cc mdpm_eval.cc mdpm_figure.cc mdpm_metrics.cc)
 target_include_directories(diverlink_eval PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_eval
   PUBLIC diverlink_perception diverlink_sim ${OpenCV_LIBS}

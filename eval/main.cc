@@ -6,6 +6,9 @@
 //   diverlink-eval mdpm --split=val|test [--episodes_per_case=8]
 //                  [--frames=90] [--out_dir=DIR] [--compare]
 //   diverlink-eval mdpm --real=../shared/data/real/pool-diver
+//   diverlink-eval diver [--model=models/diver-compact/model.textproto]
+//                  --split=val|test [--episodes=40] [--frames=10]
+//   diverlink-eval diver [--model=...] --real=../shared/data/real/pool-diver
 //
 // See eval/README.md and docs/mdpm.md.
 
@@ -16,6 +19,7 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "eval/diver_eval.h"
 #include "eval/mdpm_eval.h"
 #include "opencv2/core/utility.hpp"
 #include "sim/dataset.h"
@@ -25,11 +29,16 @@ ABSL_FLAG(std::string, split, "",
           "(reserved for final numbers).");
 ABSL_FLAG(int, episodes_per_case, 8,
           "mdpm: episodes per case and per negative kind.");
-ABSL_FLAG(int, frames, 90, "mdpm: frames per episode.");
+ABSL_FLAG(int, frames, 0,
+          "Frames per episode (0: the command's default, mdpm 90, diver 10).");
 ABSL_FLAG(std::string, out_dir, "",
           "mdpm: write the trajectory figures here (none when empty).");
 ABSL_FLAG(bool, compare, false,
           "mdpm: also print every candidate feature rule (val only).");
+ABSL_FLAG(std::string, model, "models/diver-compact/model.textproto",
+          "diver: the detector's model description (detector_model.proto).");
+ABSL_FLAG(int, episodes, 40,
+          "diver: episodes of each kind (swimmer, signer, diver-free).");
 ABSL_FLAG(std::string, real, "",
           "mdpm: run on the real frames in this folder instead of the sim "
           "(read in place; skipped when absent).");
@@ -62,10 +71,30 @@ int Mdpm() {
   diverlink::eval::SyntheticEvalOptions options;
   options.split = *split;
   options.episodes_per_case = absl::GetFlag(FLAGS_episodes_per_case);
-  options.frames = absl::GetFlag(FLAGS_frames);
+  if (absl::GetFlag(FLAGS_frames) > 0)
+    options.frames = absl::GetFlag(FLAGS_frames);
   options.out_dir = absl::GetFlag(FLAGS_out_dir);
   options.compare = absl::GetFlag(FLAGS_compare);
   const absl::Status s = diverlink::eval::RunSyntheticEval(options, stdout);
+  return s.ok() ? 0 : Fail(s);
+}
+
+int Diver() {
+  const std::string model = absl::GetFlag(FLAGS_model);
+  if (const std::string real = absl::GetFlag(FLAGS_real); !real.empty()) {
+    const absl::Status s =
+        diverlink::eval::RunRealDiverEval(model, real, stdout);
+    return s.ok() ? 0 : Fail(s);
+  }
+  auto split = diverlink::sim::SplitFromName(absl::GetFlag(FLAGS_split));
+  if (!split.ok()) return Fail(split.status());
+  diverlink::eval::DiverEvalOptions options;
+  options.model = model;
+  options.split = *split;
+  options.episodes = absl::GetFlag(FLAGS_episodes);
+  if (absl::GetFlag(FLAGS_frames) > 0)
+    options.frames = absl::GetFlag(FLAGS_frames);
+  const absl::Status s = diverlink::eval::RunDiverEval(options, stdout);
   return s.ok() ? 0 : Fail(s);
 }
 
@@ -81,6 +110,8 @@ int main(int argc, char** argv) {
   cv::setNumThreads(1);
   const std::string command = args.size() > 1 ? args[1] : "";
   if (command == "mdpm") return Mdpm();
-  std::fprintf(stderr, "diverlink-eval: give a command: mdpm (--help)\n");
+  if (command == "diver") return Diver();
+  std::fprintf(stderr,
+               "diverlink-eval: give a command: mdpm or diver (--help)\n");
   return 2;
 }
