@@ -423,12 +423,28 @@ std::optional<MdpmDetection> MdpmTracker::Process(const cv::Mat& bgr,
   if (!search_) {
     search_ = std::make_unique<PathSearch>(centres_, params_.pool_size, radius);
   }
-  // Last frame's paths, slid by one frame and staying put in the new one,
-  // are whole paths of this slide: they bound the search.
+  // Last frame's paths, slid by one frame and ending in the new one where
+  // they were or in an adjacent in-range window (relative evidence moves
+  // from window to window with the fins), are whole paths of this slide:
+  // they bound the search.
   hints_.clear();
+  const std::vector<float>& newest = evidence[slide - 1];
   for (const ScoredPath& old : paths_) {
     std::vector<int> h(old.windows.begin() + 1, old.windows.end());
-    h.push_back(old.windows.back());
+    int end = old.windows.back();
+    if (newest[end] != in) {
+      const int x = end % grid_.width, y = end / grid_.width;
+      for (int n = 0; n < 9; ++n) {
+        const int nx = x + n % 3 - 1, ny = y + n / 3 - 1;
+        if (nx < 0 || ny < 0 || nx >= grid_.width || ny >= grid_.height)
+          continue;
+        if (newest[ny * grid_.width + nx] == in) {
+          end = ny * grid_.width + nx;
+          break;
+        }
+      }
+    }
+    h.push_back(end);
     hints_.push_back(std::move(h));
   }
   search_->Run(evidence, paths_, hints_);
