@@ -252,12 +252,10 @@ struct NegativeConfig {
   std::vector<DetectionCounts> by_kind;
 };
 
-// "intensity 0-70" or "blue share>=0.2".
+// The rule's name, after the preset's for a colour rule.
 std::string RuleLabel(const FeatureRule& rule, const std::string& colour) {
-  if (!rule.colour) {
-    return absl::StrCat("intensity ", rule.range_low, "-", rule.range_high);
-  }
-  return absl::StrCat(colour, " share>=", rule.min_share);
+  if (!rule.colour) return rule.name;
+  return absl::StrCat(colour, ": ", rule.name);
 }
 
 double Seconds(std::chrono::steady_clock::time_point since) {
@@ -275,18 +273,33 @@ absl::Status WriteJpeg(const std::string& path, const cv::Mat& image) {
 }  // namespace
 
 const std::vector<FeatureRule>& CandidateRules() {
+  // name, colour, range_low, range_high, min_share, relative,
+  // min_departure, box_spread, threshold.
   static const std::vector<FeatureRule> rules = {
-      {"intensity, R = 0-70 (default)", false, 0, 70, 0.2f},
-      {"colour, share >= 0.2 (default)", true, 0, 70, 0.2f},
-      {"colour, share >= 0.1", true, 0, 70, 0.1f},
-      {"colour, share >= 0.35", true, 0, 70, 0.35f},
-      {"colour, share >= 0.5", true, 0, 70, 0.5f},
-      {"intensity, R = 0-40", false, 0, 40, 0.2f},
+      {"intensity, R = 0-70 (paper)", false, 0, 70, 0.2f},
+      {"colour, share >= 0.2 (before)", true, 0, 70, 0.2f},
+      {"colour, share >= 0.2, spread 3", true, 0, 70, 0.2f, false, 3, 3},
+      {"colour rel. 40, spread 3, d 400", true, 0, 70, 0.2f, true, 40, 3, 400},
+      {"intensity rel. 3, no spread, d 100", false, 0, 70, 0.2f, true, 3, 0,
+       100},
+      {"intensity rel. 3, spread 3, d 60", false, 0, 70, 0.2f, true, 3, 3, 60},
+      {"intensity rel. 3, spread 3, d 80", false, 0, 70, 0.2f, true, 3, 3, 80},
+      {"intensity rel. 3, spread 3, d 90", false, 0, 70, 0.2f, true, 3, 3, 90},
+      {"intensity rel. 3, spread 3, d 100", false, 0, 70, 0.2f, true, 3, 3,
+       100},
+      {"intensity rel. 3, spread 3, d 125", false, 0, 70, 0.2f, true, 3, 3,
+       125},
+      {"intensity rel. 3, spread 3, d 150", false, 0, 70, 0.2f, true, 3, 3,
+       150},
+      {"intensity rel. 5, spread 3, d 100", false, 0, 70, 0.2f, true, 5, 3,
+       100},
   };
   return rules;
 }
 
-const FeatureRule& ChosenRule() { return CandidateRules()[1]; }
+// By the rule docs/mdpm.md states: the highest mean positive on val among
+// the candidates with at most 2 % false alarms there.
+const FeatureRule& ChosenRule() { return CandidateRules()[8]; }
 
 perception::MdpmParams ParamsFor(const FeatureRule& rule,
                                  const std::string& colour) {
@@ -294,6 +307,10 @@ perception::MdpmParams ParamsFor(const FeatureRule& rule,
   p.range_low = rule.range_low;
   p.range_high = rule.range_high;
   p.min_share = rule.min_share;
+  p.relative = rule.relative;
+  p.min_departure = rule.min_departure;
+  p.box_spread = rule.box_spread;
+  p.threshold = rule.threshold;
   if (rule.colour) {
     auto range = perception::FlipperColourPreset(colour);
     if (range.ok()) p.colour = *range;
@@ -503,10 +520,11 @@ absl::Status RunSyntheticEval(const SyntheticEvalOptions& o, std::FILE* out) {
   std::fprintf(
       out,
       "  MDPM: T = %d, p = %d, %d px windows (at 640 px), epsilon %.2f, "
-      "neighbourhood %d windows, band %.0f-%.0f Hz, delta = %.0f\n",
+      "neighbourhood %d windows, band %.0f-%.0f Hz, delta = %.0f (chosen "
+      "rule)\n",
       defaults.slide_frames, defaults.pool_size, defaults.window_px,
       defaults.epsilon, defaults.neighbourhood, defaults.band_low_hz,
-      defaults.band_high_hz, defaults.threshold);
+      defaults.band_high_hz, ChosenRule().threshold);
   std::fprintf(out, "  Feature (chosen on val): %s%s\n", ChosenRule().name,
                ChosenRule().colour ? ", preset = the case's fin colour" : "");
   std::fprintf(out,
@@ -558,9 +576,11 @@ absl::Status RunSyntheticEval(const SyntheticEvalOptions& o, std::FILE* out) {
               absl::StrFormat("%s %s, %s fins, %.0f fps, seed %d, frame %d",
                               k.water, k.motion, kFinColours[colour], seq->fps,
                               static_cast<int>(scenario->seed()), best_frame);
-          info.feature = ChosenRule().colour
-                             ? absl::StrCat(kFinColours[colour], " share x255")
-                             : "mean intensity";
+          info.feature = absl::StrCat(
+              ChosenRule().colour
+                  ? absl::StrCat(kFinColours[colour], " share x255")
+                  : "mean intensity",
+              ChosenRule().relative ? " less its running mean" : "");
           info.label = *seq->labels[best_frame];
           info.flippers = seq->flippers[best_frame];
           info.params = params;
@@ -652,17 +672,17 @@ absl::Status RunSyntheticEval(const SyntheticEvalOptions& o, std::FILE* out) {
   }
   if (o.compare) {
     std::fprintf(out,
-                 "== Candidates on val (the rule: keep the default colour "
-                 "feature unless another beats its mean positive %% by more "
-                 "than 2 points) ==\n");
-    std::fprintf(out, "%s%s%s%s%s\n", Pad("Rule", 34).c_str(),
+                 "== Candidates on val (the rule: the highest mean positive "
+                 "%% among those with at most 2 %% false alarms, the issue's "
+                 "target) ==\n");
+    std::fprintf(out, "%s%s%s%s%s\n", Pad("Rule", 36).c_str(),
                  Pad("mean positive", 15).c_str(),
                  Pad("min positive", 14).c_str(), Pad("mean wrong", 12).c_str(),
                  "false alarms");
     for (size_t r = 0; r < rules.size(); ++r) {
       const Summary& sum = summaries[r];
       std::fprintf(
-          out, "%s%s%s%s%.1f %%%s\n", Pad(rules[r]->name, 34).c_str(),
+          out, "%s%s%s%s%.1f %%%s\n", Pad(rules[r]->name, 36).c_str(),
           Pad(absl::StrFormat("%.1f %%", sum.mean_positive), 15).c_str(),
           Pad(absl::StrFormat("%.1f %%", sum.min_positive), 14).c_str(),
           Pad(absl::StrFormat("%.1f %%", sum.mean_wrong), 12).c_str(),
@@ -806,29 +826,38 @@ absl::Status RunRealEval(const std::string& dir, std::FILE* out) {
                "frame on (the first %d are the bootstrap).\n"
                "  Rule: IoU >= %.1f with the whole-body box or the "
                "detection's centre inside it.\n"
-               "  The configuration chosen on val is the colour feature with "
-               "the fins' own preset (share >= %.2f); these fins are "
-               "labelled black/blue, so both of those rows are it. The other "
-               "rows are for reference, not a choice made on real data.\n\n",
+               "  The configuration chosen on val: %s%s. The other rows are "
+               "for reference, not a choice made on real data.\n\n",
                dir.c_str(), files.size(), files.front().first,
                files.back().first, frames[0].cols, frames[0].rows, kRealFps,
                defaults.slide_frames, (defaults.slide_frames - 1) / kRealFps,
-               band.c_str(), counted, bootstrap, kMdpmMinIou,
-               ChosenRule().min_share);
+               band.c_str(), counted, bootstrap, kMdpmMinIou, ChosenRule().name,
+               ChosenRule().colour ? " (these fins are labelled black/blue, "
+                                     "so both of those presets are it)"
+                                   : "");
   struct Row {
     std::string name;
     perception::MdpmParams params;
-    std::string colour;  // Empty: intensity.
+    bool chosen;
   };
   std::vector<Row> rows;
-  const FeatureRule& rule = ChosenRule();
-  const FeatureRule& colour_rule = rule.colour ? rule : CandidateRules()[1];
-  for (const char* colour : kFinColours) {
-    rows.push_back({RuleLabel(colour_rule, colour),
-                    ParamsFor(colour_rule, colour), colour});
+  // A colour rule's val choice is the fins' own preset; these fins are
+  // labelled black/blue, so both presets are it.
+  auto add_rows = [&](const FeatureRule& rule, bool chosen) {
+    if (!rule.colour) {
+      rows.push_back({RuleLabel(rule, ""), ParamsFor(rule, ""), chosen});
+      return;
+    }
+    for (const std::string colour : kFinColours) {
+      rows.push_back({RuleLabel(rule, colour), ParamsFor(rule, colour),
+                      chosen && (colour == "black" || colour == "blue")});
+    }
+  };
+  add_rows(ChosenRule(), true);
+  for (const FeatureRule* reference :
+       {&CandidateRules()[1], &CandidateRules()[0]}) {
+    if (reference != &ChosenRule()) add_rows(*reference, false);
   }
-  rows.push_back({RuleLabel(CandidateRules()[0], ""),
-                  ParamsFor(CandidateRules()[0], ""), ""});
   std::fprintf(out, "%s%s%s%s%s%s\n", Pad("Tracker", kRowHead).c_str(),
                Pad("Positive", kColumn).c_str(), Pad("Missed", kColumn).c_str(),
                Pad("Wrong", kColumn).c_str(), Pad("IoU (pos.)", 12).c_str(),
@@ -839,11 +868,6 @@ absl::Status RunRealEval(const std::string& dir, std::FILE* out) {
     for (int f = bootstrap; f < static_cast<int>(detections.size()); ++f) {
       if (labels[f]) d.Add(BoxOf(detections[f]), labels[f]);
     }
-    // The val choice is the fins' own preset; these fins are labelled
-    // black/blue, so both presets are the chosen configuration.
-    const bool is_chosen = rule.colour
-                               ? (row.colour == "black" || row.colour == "blue")
-                               : !row.params.colour.has_value();
     std::fprintf(
         out, "%s%s%s%s%s%.3f%s\n", Pad(row.name, kRowHead).c_str(),
         Pad(CountPct(d.positive, d.positive_pct()), kColumn).c_str(),
@@ -851,7 +875,7 @@ absl::Status RunRealEval(const std::string& dir, std::FILE* out) {
         Pad(CountPct(d.wrong, d.wrong_pct()), kColumn).c_str(),
         Pad(absl::StrFormat("%.3f", d.mean_iou_positive()), 12).c_str(),
         d.mean_iou_all(),
-        is_chosen ? "   <- the configuration chosen on val" : "");
+        row.chosen ? "   <- the configuration chosen on val" : "");
   }
   return absl::OkStatus();
 }

@@ -27,16 +27,22 @@
 
 namespace diverlink::eval {
 
-// How window values and the evidence range R are set up: the mean
-// intensity in [range_low, range_high], or the share of a window's pixels
-// inside the case's flipper colour preset, in range when at least
-// min_share (MdpmParams).
+// How window values and the evidence are set up: the mean intensity or the
+// share of a window's pixels inside the case's flipper colour preset; in
+// range when the intensity lies in [range_low, range_high] or the share is
+// at least min_share, or, with `relative`, when the value departs from the
+// window's running mean by min_departure; with the box spread and delta
+// (MdpmParams has each field's meaning).
 struct FeatureRule {
   const char* name;
   bool colour;          // true: the fin colour's preset; false: intensity.
   float range_low = 0;  // Intensity only.
   float range_high = 70;
   float min_share = 0.2f;  // Colour only.
+  bool relative = false;
+  float min_departure = 3;
+  int box_spread = 0;
+  float threshold = 75;
 };
 
 // The rules compared on val (--compare) and the one chosen there, which
@@ -44,9 +50,10 @@ struct FeatureRule {
 const std::vector<FeatureRule>& CandidateRules();
 const FeatureRule& ChosenRule();
 
-// MdpmParams at their defaults (T = 15, p = 10, 30 px windows, delta = 75)
-// with `rule`'s range and, for a colour rule, the preset `colour` (one of
-// "black", "blue", "yellow", "white"; ignored for intensity).
+// MdpmParams at their defaults (T = 15, p = 10, 30 px windows) with
+// `rule`'s evidence, box spread and delta and, for a colour rule, the
+// preset `colour` (one of "black", "blue", "yellow", "white"; ignored for
+// intensity).
 perception::MdpmParams ParamsFor(const FeatureRule& rule,
                                  const std::string& colour);
 

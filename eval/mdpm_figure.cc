@@ -141,7 +141,11 @@ cv::Mat TrajectoryFigure(const std::vector<cv::Mat>& slide,
   // Values over time.
   const int px = last.cols + 60;
   const double span_s = d.bin_hz > 0 ? (n - 1) / (d.bin_hz * n) : n - 1;
-  Plot values{cv::Rect(px, kTop + 40, kPanel - 90, 150), 0, span_s, 0, 255};
+  // Relative evidence's values are departures from the windows' running
+  // means, up to about a hundred grey levels either way.
+  Plot values{cv::Rect(px, kTop + 40, kPanel - 90, 150), 0, span_s,
+              info.params.relative ? -100.0 : 0.0,
+              info.params.relative ? 100.0 : 255.0};
   values.Axes(canvas, "values on the trajectory (" + info.feature + ")",
               "time in the slide (s)", span_s > 1.2 ? 0.2 : 0.1, 50, "%.1f");
   for (int t = 1; t < n; ++t) {
