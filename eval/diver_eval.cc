@@ -113,13 +113,14 @@ void PrintTable(
   });
 }
 
-void PrintSpeed(const Detector& detector, std::FILE* out) {
+// `frames` says what was decoded, e.g. "640x480 JPEG frames".
+void PrintSpeed(const Detector& detector, const char* frames, std::FILE* out) {
   const double ms = Median(detector.ms);
   std::fprintf(out,
-               "Decode + detect: median %.2f ms per 640x480 JPEG frame "
-               "(%.0f frames/s) over %zu frames, one thread, while rendering "
+               "Decode + detect: median %.2f ms (%.0f frames/s) over %zu %s, "
+               "one thread, beside the evaluation's own work "
                "(bench/detector_bench gives the speed figures).\n",
-               ms, ms > 0 ? 1000 / ms : 0.0, detector.ms.size());
+               ms, ms > 0 ? 1000 / ms : 0.0, detector.ms.size(), frames);
 }
 
 }  // namespace
@@ -218,7 +219,7 @@ absl::Status RunDiverEval(const DiverEvalOptions& options, std::FILE* out) {
   std::fprintf(out,
                "\nPaper (Table CNN_DF_com, real footage): 97.12 / 2.42 / "
                "0.09 %%, mean IoU 0.674, 6-7 FPS on the robot's CPU.\n");
-  PrintSpeed(*detector, out);
+  PrintSpeed(*detector, "640x480 JPEG frames", out);
   return absl::OkStatus();
 }
 
@@ -261,7 +262,7 @@ absl::Status RunRealDiverEval(const std::string& model, const std::string& dir,
                "Rule: IoU >= 0.5. Never tuned on these frames.\n\n",
                model.c_str(), dir.c_str());
   PrintTable({{"real pool-diver", counts}}, out);
-  PrintSpeed(*detector, out);
+  PrintSpeed(*detector, "real JPEG frames as recorded", out);
   return absl::OkStatus();
 }
 

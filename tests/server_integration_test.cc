@@ -723,8 +723,22 @@ float Iou(const cv::Rect2f& a, const cv::Rect2f& b) {
   return inter / (a.area() + b.area() - inter);
 }
 
+// A diver facing the camera 2.5 m away in the pool, signing, at 10 fps.
+sim::Scenario PoolSigner(int frames) {
+  sim::Scenario scenario;
+  scenario.set_preset("pool");
+  scenario.set_seed(3);
+  scenario.set_frames(frames);
+  scenario.set_fps(10);
+  scenario.mutable_camera()->mutable_position()->set_z(-1.5f);
+  sim::Signer* signer = scenario.add_signer();
+  signer->set_distance_m(2.5f);
+  signer->set_instruction("STOP HOVER 5 GO");
+  return scenario;
+}
+
 TEST_F(ServerTest, DefaultSessionDetectsAndTracksASyntheticDiver) {
-  auto simulation = sim::Simulation::Create(PoolSwimmer(30));
+  auto simulation = sim::Simulation::Create(PoolSigner(30));
   ASSERT_TRUE(simulation.ok()) << simulation.status();
   sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
   v1::OpenSession open;
