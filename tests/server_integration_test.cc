@@ -713,6 +713,18 @@ std::string Jpeg(const cv::Mat& image) {
   return std::string(jpeg.begin(), jpeg.end());
 }
 
+// Frame `f` of a 10 fps stream carrying `image` as JPEG.
+v1::Frame JpegFrame(const cv::Mat& image, int f) {
+  v1::Frame frame;
+  frame.set_sequence(static_cast<uint64_t>(f) + 1);
+  *frame.mutable_capture_time() =
+      google::protobuf::util::TimeUtil::MillisecondsToTimestamp(
+          1'800'000'000'000 + f * 100);
+  frame.mutable_image()->set_encoding(v1::Image::JPEG);
+  frame.mutable_image()->set_data(Jpeg(image));
+  return frame;
+}
+
 cv::Rect2f ToRect(const v1::BoundingBox& b) {
   return cv::Rect2f(b.x_min(), b.y_min(), b.x_max() - b.x_min(),
                     b.y_max() - b.y_min());
@@ -742,7 +754,7 @@ TEST_F(ServerTest, DefaultSessionDetectsAndTracksASyntheticDiver) {
   ASSERT_TRUE(simulation.ok()) << simulation.status();
   sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
   v1::OpenSession open;
-  open.set_session_id("cnn-swimmer");
+  open.set_session_id("cnn-signer");
   auto stream = SessionStream::Open(*stub_, open, absl::Seconds(60));
   ASSERT_TRUE(stream.ok()) << stream.status();
   // The server's default detector is the CNN with the box tracker.
@@ -753,14 +765,7 @@ TEST_F(ServerTest, DefaultSessionDetectsAndTracksASyntheticDiver) {
   for (int f = 0; f < simulation->frames(); ++f) {
     sim::FrameTruth truth;
     const cv::Mat image = renderer.Render(simulation->At(f), f, &truth);
-    v1::Frame frame;
-    frame.set_sequence(static_cast<uint64_t>(f) + 1);
-    *frame.mutable_capture_time() =
-        google::protobuf::util::TimeUtil::MillisecondsToTimestamp(
-            1'800'000'000'000 + f * 100);
-    frame.mutable_image()->set_encoding(v1::Image::JPEG);
-    frame.mutable_image()->set_data(Jpeg(image));
-    auto r = (*stream)->Send(frame);
+    auto r = (*stream)->Send(JpegFrame(image, f));
     ASSERT_TRUE(r.ok()) << r.status();
     ASSERT_EQ(r->status().code(), 0) << r->status().message();
     for (const v1::DiverDetection& d : r->divers()) {
@@ -818,14 +823,7 @@ TEST_F(ServerTest, MdpmSessionGetsDiverBoxesOfASyntheticSwimmer) {
   for (int f = 0; f < simulation->frames(); ++f) {
     sim::FrameTruth truth;
     const cv::Mat image = renderer.Render(simulation->At(f), f, &truth);
-    v1::Frame frame;
-    frame.set_sequence(static_cast<uint64_t>(f) + 1);
-    *frame.mutable_capture_time() =
-        google::protobuf::util::TimeUtil::MillisecondsToTimestamp(
-            1'800'000'000'000 + f * 100);
-    frame.mutable_image()->set_encoding(v1::Image::JPEG);
-    frame.mutable_image()->set_data(Jpeg(image));
-    auto r = (*stream)->Send(frame);
+    auto r = (*stream)->Send(JpegFrame(image, f));
     ASSERT_TRUE(r.ok()) << r.status();
     ASSERT_EQ(r->status().code(), 0) << r->status().message();
     if (f < 14) {
