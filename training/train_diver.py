@@ -255,9 +255,10 @@ def predict(model, images, threshold, batch=64):
 def choose_threshold(model, images, boxes):
     """The score threshold with the most positive minus ten times the wrong
     and false-alarm rates on val (wrong boxes steer the robot away)."""
+    found = predict(model, images, 0.0)  # Every best box, filtered below.
     best = None
     for t in (0.2, 0.3, 0.4, 0.5, 0.6, 0.7):
-        m = diver_metrics(predict(model, images, t), boxes)
+        m = diver_metrics([[f for f in image if f[1] >= t] for image in found], boxes)
         value = m["positive"] - 10 * (m["wrong"] + m["false_alarms"]) / 2
         if best is None or value > best[0]:
             best = (value, t, m)
