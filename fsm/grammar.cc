@@ -15,6 +15,24 @@
 namespace diverlink::fsm {
 namespace {
 
+constexpr const char* kGestureNames[kGestureCount] = {
+    "zero", "one",  "two",   "three", "four",
+    "five", "left", "right", "pic",   "ok"};
+
+}  // namespace
+
+const char* GestureName(Gesture gesture) {
+  return kGestureNames[static_cast<int>(gesture)];
+}
+
+std::optional<Gesture> GestureFromName(absl::string_view name) {
+  for (int i = 0; i < kGestureCount; ++i) {
+    if (name == kGestureNames[i]) return static_cast<Gesture>(i);
+  }
+  return std::nullopt;
+}
+namespace {
+
 using google::protobuf::Descriptor;
 using google::protobuf::FieldDescriptor;
 using google::protobuf::TextFormat;

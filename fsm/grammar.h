@@ -14,6 +14,7 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -36,6 +37,10 @@ enum class Gesture : uint8_t {
   kOk,
 };
 inline constexpr int kGestureCount = 10;
+
+// gestures.md's names: "zero" ... "five", "left", "right", "pic", "ok".
+const char* GestureName(Gesture gesture);
+std::optional<Gesture> GestureFromName(absl::string_view name);
 
 // A gesture token: the diver's own left and right hand.
 struct GesturePair {

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: Apache-2.0
 # Perception algorithms on camera frames (no gRPC): image decoding, diver
-# detectors (MDPM, ONNX networks through OpenCV DNN) and the box tracker.
+# detectors (MDPM, ONNX networks through OpenCV DNN), the box tracker and
+# hand-gesture recognition.
 diverlink_proto_library(diverlink_detector_model_proto PROTOS perception/detector_model.proto
   PROTO_ROOT ${PROJECT_SOURCE_DIR})
 
@@ -12,9 +13,16 @@ configure_file(builtin_models.cc.in ${CMAKE_CURRENT_BINARY_DIR}/builtin_models.c
 set_source_files_properties(${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc
   PROPERTIES OBJECT_DEPENDS ${DIVER_COMPACT_DIR}/model.onnx)
 
+# The reference hand outlines of the region selector (hand_regions.h).
+set(HAND_CONTOURS_FILE ${PROJECT_SOURCE_DIR}/models/hand-contours/bank.yml)
+file(READ ${HAND_CONTOURS_FILE} HAND_CONTOURS_YAML)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${HAND_CONTOURS_FILE})
+configure_file(builtin_contour_bank.cc.in ${CMAKE_CURRENT_BINARY_DIR}/builtin_contour_bank.cc @ONLY)
+
 add_library(diverlink_perception STATIC
   image_decoder.cc mdpm.cc mdpm_detector.cc box_tracker.cc detector_outputs.cc onnx_detector.cc
-  ${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc)
+  gesture_recognizer.cc hand_regions.cc
+  ${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc ${CMAKE_CURRENT_BINARY_DIR}/builtin_contour_bank.cc)
 target_include_directories(diverlink_perception PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(diverlink_perception PUBLIC diverlink_detector_model_proto ${OpenCV_LIBS} Eigen3::Eigen absl::status absl::statusor absl::strings absl::time
+target_link_libraries(diverlink_perception PUBLIC diverlink_detector_model_proto diverlink_fsm ${OpenCV_LIBS} Eigen3::Eigen absl::status absl::statusor absl::strings absl::time
   PRIVATE diverlink_common diverlink_warnings)

@@ -11,6 +11,6 @@ target_link_libraries(diverlink_sim
   PRIVATE diverlink_common absl::strings absl::str_format diverlink_warnings)
 
 add_executable(diverlink-synth synth_main.cc)
-target_link_libraries(diverlink-synth PRIVATE diverlink_sim absl::flags absl::flags_parse
+target_link_libraries(diverlink-synth PRIVATE diverlink_sim diverlink_perception absl::flags absl::flags_parse
                       absl::flags_usage absl::strings absl::str_format diverlink_warnings)
 install(TARGETS diverlink-synth RUNTIME DESTINATION bin)

@@ -9,6 +9,7 @@
 //   diverlink-synth contact-sheet --kind=swimmer|signer|empty --split=train
 //                   --out=FILE.png [--episodes=12]
 //   diverlink-synth realism [--real_dir=../shared/data/real] [--episodes=20]
+//   diverlink-synth contour-bank --out=FILE.yml
 //
 // Frames are written as DIR/NNNNNN.jpg (or .png with --png) with one line of
 // ground truth per frame in DIR/truth.jsonl (schema: docs/sim.md).
@@ -29,7 +30,9 @@
 #include "opencv2/imgcodecs.hpp"
 #include "opencv2/imgproc.hpp"
 #include "opencv2/videoio.hpp"
+#include "perception/hand_regions.h"
 #include "sim/dataset.h"
+#include "sim/hand.h"
 #include "sim/renderer.h"
 #include "sim/simulation.h"
 #include "sim/truth_json.h"
@@ -199,7 +202,7 @@ int ContactSheet() {
     for (const HandTruth& hand : truth.hands) {
       DrawBox(image, hand.box, cv::Scalar(255, 0, 255),
               absl::StrCat(hand.right_hand ? "R:" : "L:",
-                           GestureName(hand.gesture)));
+                           fsm::GestureName(hand.gesture)));
     }
     for (const ObjectTruth& r : truth.robots)
       DrawBox(image, r.box, cv::Scalar(0, 0, 255), "robot");
@@ -303,12 +306,53 @@ int Realism() {
   return 0;
 }
 
+// The reference hand outlines of the gesture pipeline's region selector
+// (perception/hand_regions.h): every gesture, each hand, palm to the camera,
+// upright and turned 0.5 rad about its long axis.
+int ContourBankFile() {
+  const std::string out = absl::GetFlag(FLAGS_out);
+  if (out.empty()) {
+    return Fail(absl::InvalidArgumentError("contour-bank needs --out"));
+  }
+  std::vector<std::pair<fsm::Gesture, std::vector<cv::Point2f>>> outlines;
+  for (int g = 0; g < fsm::kGestureCount; ++g) {
+    for (bool right_hand : {false, true}) {
+      for (float yaw : {0.0f, 0.5f}) {
+        HandPose pose;
+        pose.wrist = cv::Point2f(200, 300);
+        pose.palm_width = 80;
+        pose.yaw = right_hand ? -yaw : yaw;
+        pose.right_hand = right_hand;
+        auto polygons = HandOutline(static_cast<fsm::Gesture>(g), pose);
+        if (polygons.empty()) continue;
+        // Half-pixel simplification keeps the shape and a small file.
+        std::vector<cv::Point2f> outline;
+        cv::approxPolyDP(polygons.front(), outline, 0.5, true);
+        outlines.emplace_back(static_cast<fsm::Gesture>(g), std::move(outline));
+      }
+    }
+  }
+  auto bank = perception::ContourBank::Create(std::move(outlines));
+  if (!bank.ok()) return Fail(bank.status());
+  std::ofstream file(out);
+  file << "# SPDX-License-Identifier: Apache-2.0\n"
+          "# Reference hand outlines (pixels), written by `diverlink-synth "
+          "contour-bank`.\n"
+       << (*bank)->ToYaml();
+  if (!file) {
+    return Fail(absl::UnavailableError(absl::StrCat("cannot write ", out)));
+  }
+  std::printf("%d outlines -> %s\n", (*bank)->size(), out.c_str());
+  return 0;
+}
+
 }  // namespace
 }  // namespace diverlink::sim
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
-      "diverlink-synth render|dataset|contact-sheet [flags]: synthetic "
+      "diverlink-synth render|dataset|contact-sheet|realism|contour-bank "
+      "[flags]: synthetic "
       "underwater video with "
       "ground truth.");
   std::vector<char*> args = absl::ParseCommandLine(argc, argv);
@@ -317,9 +361,9 @@ int main(int argc, char** argv) {
   if (command == "dataset") return diverlink::sim::Dataset();
   if (command == "contact-sheet") return diverlink::sim::ContactSheet();
   if (command == "realism") return diverlink::sim::Realism();
+  if (command == "contour-bank") return diverlink::sim::ContourBankFile();
   std::fprintf(stderr,
                "diverlink-synth: give a command: render, dataset, "
-               "contact-sheet or realism "
-               "(--help)\n");
+               "contact-sheet, realism or contour-bank (--help)\n");
   return 2;
 }

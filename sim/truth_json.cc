@@ -16,13 +16,6 @@ std::string Box(const cv::Rect& r) {
 
 }  // namespace
 
-const char* GestureName(fsm::Gesture g) {
-  static constexpr const char* kNames[] = {"zero", "one",  "two",  "three",
-                                           "four", "five", "left", "right",
-                                           "pic",  "ok"};
-  return kNames[static_cast<int>(g)];
-}
-
 std::string TruthJsonLine(int frame, double time_s, const std::string& image,
                           const FrameTruth& truth) {
   std::string out = absl::StrFormat(
@@ -40,11 +33,12 @@ std::string TruthJsonLine(int frame, double time_s, const std::string& image,
             d.in_frame_fraction, d.distance_m, d.transmission, d.kick_hz,
             d.kick_phase));
     if (d.left_gesture || d.right_gesture) {
-      absl::StrAppend(
-          &out, ",\"token\":{\"left\":\"",
-          d.left_gesture ? GestureName(*d.left_gesture) : "", "\",\"right\":\"",
-          d.right_gesture ? GestureName(*d.right_gesture) : "", "\"}",
-          ",\"transition\":", d.transition ? "true" : "false");
+      absl::StrAppend(&out, ",\"token\":{\"left\":\"",
+                      d.left_gesture ? fsm::GestureName(*d.left_gesture) : "",
+                      "\",\"right\":\"",
+                      d.right_gesture ? fsm::GestureName(*d.right_gesture) : "",
+                      "\"}",
+                      ",\"transition\":", d.transition ? "true" : "false");
     }
     out += "}";
   }
@@ -53,7 +47,7 @@ std::string TruthJsonLine(int frame, double time_s, const std::string& image,
     const HandTruth& h = truth.hands[i];
     absl::StrAppend(&out, i ? "," : "", "{\"diver\":", h.diver_id,
                     ",\"side\":\"", h.right_hand ? "right" : "left",
-                    "\",\"gesture\":\"", GestureName(h.gesture),
+                    "\",\"gesture\":\"", fsm::GestureName(h.gesture),
                     "\",\"box\":", Box(h.box),
                     ",\"visible_pixels\":", h.visible_pixels, "}");
   }

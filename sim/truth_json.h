@@ -16,9 +16,6 @@ namespace diverlink::sim {
 std::string TruthJsonLine(int frame, double time_s, const std::string& image,
                           const FrameTruth& truth);
 
-// The gesture's name in gestures.md ("zero" ... "ok").
-const char* GestureName(fsm::Gesture g);
-
 }  // namespace diverlink::sim
 
 #endif  // DIVERLINK_SIM_TRUTH_JSON_H_

@@ -28,11 +28,7 @@ constexpr std::array<Gesture, fsm::kGestureCount> kAllGestures = {
     Gesture::kPic,  Gesture::kOk,
 };
 
-std::string Name(Gesture g) {
-  static const char* const kNames[] = {"zero", "one",  "two",   "three", "four",
-                                       "five", "left", "right", "pic",   "ok"};
-  return kNames[static_cast<int>(g)];
-}
+std::string Name(Gesture g) { return fsm::GestureName(g); }
 
 std::string Describe(Gesture g, const HandPose& p) {
   return Name(g) + (p.right_hand ? " right hand" : " left hand") +
