@@ -6,7 +6,8 @@ pixels (x_min, y_min, x_max, y_max, exclusive ends) with a class name. The
 formats:
 
 - the sim's data sets (`diverlink-synth dataset`): one folder per episode
-  with NNNNNN.jpg and truth.jsonl (docs/sim.md); divers and robots;
+  with NNNNNN.jpg and truth.jsonl (docs/sim.md); divers and robots
+  (read_sim), or the signers' hands named by their gesture (read_sim_hands);
 - YOLO txt (e.g. the public VDD-C diver set): images/NAME.jpg with
   labels/NAME.txt, one "class cx cy w h" line per box in [0, 1] of the
   image, and a names file (one class name per line, index = class);
@@ -47,8 +48,9 @@ class LabelError(ValueError):
     """A label file that cannot be read, with where and why."""
 
 
-def read_sim(root: str, classes: Sequence[str] = ("diver", "robot")) -> List[Sample]:
-    """Every frame under `root` (episode folders, searched recursively)."""
+def _read_sim_frames(root: str, boxes_of) -> List[Sample]:
+    """Every frame under `root` (episode folders, searched recursively), its
+    boxes from `boxes_of(truth)`; errors name truth.jsonl's line."""
     samples = []
     for dirpath, _, files in sorted(os.walk(root)):
         if "truth.jsonl" not in files:
@@ -59,18 +61,58 @@ def read_sim(root: str, classes: Sequence[str] = ("diver", "robot")) -> List[Sam
                 try:
                     truth = json.loads(line)
                     image = os.path.join(dirpath, truth["image"])
-                    boxes = []
-                    for key, name in (("divers", "diver"), ("robots", "robot")):
-                        if name not in classes:
-                            continue
-                        for obj in truth.get(key, []):
-                            if obj.get("box") is not None:
-                                boxes.append(Box(name, *map(float, obj["box"])))
+                    boxes = boxes_of(truth)
                 except (KeyError, TypeError, ValueError) as e:
-                    raise LabelError(f"{path}:{line_no}: {e}") from e
+                    raise LabelError(f"{path}:{line_no}: {e!r}") from e
                 samples.append(Sample(image, 0, 0, boxes))
     _fill_sizes(samples)
     return samples
+
+
+def read_sim(root: str, classes: Sequence[str] = ("diver", "robot")) -> List[Sample]:
+    """Every frame under `root` with its divers and robots."""
+    def boxes_of(truth):
+        boxes = []
+        for key, name in (("divers", "diver"), ("robots", "robot")):
+            if name not in classes:
+                continue
+            for obj in truth.get(key, []):
+                if obj.get("box") is not None:
+                    boxes.append(Box(name, *map(float, obj["box"])))
+        return boxes
+    return _read_sim_frames(root, boxes_of)
+
+
+# A hand drawn with fewer pixels than this (far away, mostly occluded or cut
+# by the frame) is not labelled for the gesture classifier: about 10x10.
+MIN_HAND_PIXELS = 100
+
+
+def read_sim_hands(root: str, min_visible_pixels: int = MIN_HAND_PIXELS,
+                   transitions: bool = True) -> List[Sample]:
+    """Every frame under `root` with its signers' hands, each box named by
+    the hand's gesture (gestures.md's names). Hands with fewer than
+    `min_visible_pixels` visible pixels are skipped.
+
+    Between two held tokens (`transition` true) the sim draws, in half of
+    the frames, a random one of the ten shapes per hand (three times the
+    in-plane roll) and labels the hand with it; in the other half the arms
+    drop and no hand is listed. So a listed hand's label is always the
+    shape drawn, and these hands are the only `four`s and most `one`s and
+    `right`s of the data sets (no instruction of sim/dataset.cc holds them
+    long). `transitions=False` skips them (the held tokens only)."""
+    def boxes_of(truth):
+        in_transition = {d["id"] for d in truth.get("divers", []) if d.get("transition")}
+        boxes = []
+        for hand in truth.get("hands", []):
+            if hand["visible_pixels"] < min_visible_pixels:
+                continue
+            if not transitions and hand["diver"] in in_transition:
+                continue
+            if hand.get("box") is not None:
+                boxes.append(Box(str(hand["gesture"]), *map(float, hand["box"])))
+        return boxes
+    return _read_sim_frames(root, boxes_of)
 
 
 def read_yolo(images_dir: str, labels_dir: str, names_file: str) -> List[Sample]:
@@ -137,6 +179,27 @@ def read_coco(instances_json: str, images_dir: str) -> List[Sample]:
     except (KeyError, TypeError, ValueError) as e:
         raise LabelError(f"{instances_json}: {e!r}") from e
     return [by_image[k] for k in sorted(by_image)]
+
+
+def read_sources(specs: Sequence[str], read_sim_source=read_sim) -> List[Sample]:
+    """The samples of every data source named on a training command line:
+    sim:DIR (read with `read_sim_source`: read_sim for divers and robots,
+    read_sim_hands for hands), yolo:IMAGES,LABELS,NAMES or
+    coco:INSTANCES.json,IMAGES. ValueError for a malformed source."""
+    samples = []
+    for spec in specs:
+        kind, _, arg = spec.partition(":")
+        parts = arg.split(",")
+        if kind == "sim" and len(parts) == 1:
+            samples += read_sim_source(parts[0])
+        elif kind == "yolo" and len(parts) == 3:
+            samples += read_yolo(*parts)
+        elif kind == "coco" and len(parts) == 2:
+            samples += read_coco(*parts)
+        else:
+            raise ValueError(f"bad data source {spec!r}: want sim:DIR, "
+                             "yolo:IMAGES,LABELS,NAMES or coco:INSTANCES,IMAGES")
+    return samples
 
 
 def _image_size(path: str) -> Tuple[int, int]:

@@ -7,10 +7,17 @@ biases of an untrained model, say) are deduplicated into one tensor read
 through Identity nodes. The export folds every BatchNorm2d into the
 convolution before it and then replaces each Identity of an initializer by a
 copy of that tensor, so that the graph holds only Conv, Relu, MaxPool,
-Resize, Concat, Flatten and Gemm.
+Resize, Concat, Flatten and Gemm (and LRN and Softmax for the gesture
+classifier, whose LocalResponseNorm exports as one native LRN node:
+models.LocalResponseNorm).
+
+A model with an `export_module()` method (GestureNet) is exported and
+referenced through it: the served graph may add a final activation to what
+training optimises.
 """
 
 import copy
+import warnings
 
 import cv2
 import numpy as np
@@ -40,20 +47,32 @@ def fold_batch_norm(model: nn.Module) -> nn.Module:
     return model
 
 
-def export_onnx(model: nn.Module, path: str, output_names=("centres", "boxes")) -> None:
+def served(model: nn.Module) -> nn.Module:
+    """What is exported for `model` (eval mode, batch norm folded)."""
     folded = fold_batch_norm(model)
+    return folded.export_module().eval() if hasattr(folded, "export_module") else folded
+
+
+def export_onnx(model: nn.Module, path: str, output_names=("centres", "boxes")) -> None:
     w, h = model.input_size
-    torch.onnx.export(folded, torch.zeros(1, 3, h, w), path, opset_version=11,
-                      input_names=["image"], output_names=list(output_names),
-                      do_constant_folding=True)
+    with warnings.catch_warnings():
+        # torch 1.13 calls its own g.op (custom LRN symbolic) deprecated.
+        warnings.filterwarnings("ignore", message=".*_graph_op.*", category=FutureWarning)
+        torch.onnx.export(served(model), torch.zeros(1, 3, h, w), path, opset_version=11,
+                          input_names=["image"], output_names=list(output_names),
+                          do_constant_folding=True)
     graph = onnx.load(path)
     _inline_initializer_identities(graph)
     onnx.checker.check_model(graph)
     onnx.save(graph, path)
     ops = {node.op_type for node in graph.graph.node}
-    unsupported = ops & {"BatchNormalization", "Identity", "LRN"}
+    unsupported = ops & {"BatchNormalization", "Identity"}
     if unsupported:
         raise RuntimeError(f"{path}: export left {sorted(unsupported)} that cv::dnn 4.6 cannot read")
+    try:  # The same OpenCV as the C++ side (e.g. a decomposed LRN fails here).
+        cv2.dnn.readNetFromONNX(path)
+    except cv2.error as e:
+        raise RuntimeError(f"{path}: cv::dnn cannot read the export: {e}") from e
 
 
 def _inline_initializer_identities(graph: onnx.ModelProto) -> None:
@@ -72,10 +91,11 @@ def _inline_initializer_identities(graph: onnx.ModelProto) -> None:
 
 
 def torch_outputs(model: nn.Module, blob: np.ndarray):
-    """The model's outputs (eval mode, batch norm folded) on an NCHW blob, as
-    a list also when the model returns one tensor (YOLO's layout)."""
+    """The served model's outputs (eval mode, batch norm folded, `served`) on
+    an NCHW blob, as a list also when the model returns one tensor (YOLO's
+    layout, the classifier)."""
     with torch.no_grad():
-        outs = fold_batch_norm(model)(torch.from_numpy(blob))
+        outs = served(model)(torch.from_numpy(blob))
     if isinstance(outs, torch.Tensor):
         outs = (outs,)
     return [t.numpy() for t in outs]

@@ -1,9 +1,11 @@
 # SPDX-License-Identifier: Apache-2.0
-"""The diver detectors: the paper's CNN and the compact default.
+"""The diver detectors (the paper's CNN and the compact default) and the
+paper's 32x32 hand-gesture classifier.
 
-Both take a batch of RGB images scaled to [0, 1] (N, 3, H, W) and return two
-tensors; perception/detector_model.proto says how the C++ side reads them
-(layouts CLASSIFY_REGRESS and CENTER_GRID).
+All take a batch of RGB images scaled to [0, 1] (N, 3, H, W);
+perception/detector_model.proto says how the C++ side reads their outputs
+(layouts CLASSIFY_REGRESS and CENTER_GRID for the detectors, CLASSIFIER for
+GestureNet).
 """
 
 import torch
@@ -107,6 +109,75 @@ class CompactNet(nn.Module):
         f16 = self.context(f8)
         h = self.head(torch.cat([f8, self.up(f16)], 1))
         return self.centres(h), self.boxes(h)
+
+
+class _NativeLrn(torch.autograd.Function):
+    """Local response normalisation that exports as ONNX's own LRN node.
+
+    torch 1.13 exports nn.LocalResponseNorm as a Pow/Pad/AvgPool/Div
+    decomposition (with a 3-D pooling over channels) that cv::dnn 4.6
+    cannot import; LRN itself it reads (its LRN layer, alpha / size)."""
+
+    @staticmethod
+    def forward(ctx, x, size, alpha, beta, k):
+        return torch.nn.functional.local_response_norm(x, size, alpha, beta, k)
+
+    @staticmethod
+    def symbolic(g, x, size, alpha, beta, k):
+        return g.op("LRN", x, size_i=size, alpha_f=alpha, beta_f=beta, bias_f=k)
+
+
+class LocalResponseNorm(nn.LocalResponseNorm):
+    """nn.LocalResponseNorm (same parameters and formula: x / (k + alpha /
+    size * sum of x^2 over `size` neighbouring channels)^beta) that exports
+    as one ONNX LRN node."""
+
+    def forward(self, x):
+        if torch.onnx.is_in_onnx_export():
+            return _NativeLrn.apply(x, self.size, self.alpha, self.beta, self.k)
+        return super().forward(x)
+
+
+class GestureNet(nn.Module):
+    """The paper's hand-gesture CNN ("CNN Model for Gesture Recognition"):
+    two convolution layers, max pooling, local response normalisation,
+    fully connected layers and a soft-max over the ten gestures of
+    ../shared/spec/gestures.md, on a 32x32 crop of one hand.
+
+    conv 5x5x32 - ReLU - maxpool 2 - LRN - conv 5x5x64 - ReLU - LRN -
+    maxpool 2 - fc 256 - ReLU - fc 128 - ReLU - fc 10 - soft-max (in the
+    exported graph: `probabilities`, [N, 10]). The paper names the layer
+    kinds only; the sizes follow the TensorFlow CIFAR-10 model it resembles
+    (32x32 input, LRN size 9, alpha 0.001, beta 0.75, k 1), with the fully
+    connected layers at 256 and 128 instead of 384 and 192 so that the
+    ONNX file stays under 5 MB. 16.6 M multiply-adds, 1.14 M parameters.
+    `forward` returns logits for training; `probabilities` is the exported
+    output (export_onnx wraps it via `export_module`).
+    """
+
+    input_size = (32, 32)
+
+    def __init__(self, num_classes=10):
+        super().__init__()
+        self.num_classes = num_classes
+        self.features = nn.Sequential(
+            nn.Conv2d(3, 32, 5, padding=2), nn.ReLU(inplace=True),   # 32x32x32
+            nn.MaxPool2d(2),                                          # 16x16
+            LocalResponseNorm(9, alpha=0.001, beta=0.75, k=1.0),
+            nn.Conv2d(32, 64, 5, padding=2), nn.ReLU(inplace=True),  # 16x16x64
+            LocalResponseNorm(9, alpha=0.001, beta=0.75, k=1.0),
+            nn.MaxPool2d(2))                                          # 8x8x64
+        self.classifier = nn.Sequential(
+            nn.Linear(8 * 8 * 64, 256), nn.ReLU(inplace=True),
+            nn.Linear(256, 128), nn.ReLU(inplace=True),
+            nn.Linear(128, num_classes))
+
+    def forward(self, x):
+        return self.classifier(torch.flatten(self.features(x), 1))
+
+    def export_module(self):
+        """The network with the soft-max, as exported and served."""
+        return nn.Sequential(self, nn.Softmax(dim=1))
 
 
 ARCHITECTURES = {"paper": PaperNet, "compact": CompactNet}

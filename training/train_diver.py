@@ -42,20 +42,10 @@ GRID_CLASSES = ("diver", "robot")
 
 
 def load_samples(specs):
-    samples = []
-    for spec in specs:
-        kind, _, arg = spec.partition(":")
-        parts = arg.split(",")
-        if kind == "sim" and len(parts) == 1:
-            samples += datasets.read_sim(parts[0])
-        elif kind == "yolo" and len(parts) == 3:
-            samples += datasets.read_yolo(*parts)
-        elif kind == "coco" and len(parts) == 2:
-            samples += datasets.read_coco(*parts)
-        else:
-            raise SystemExit(f"bad data source {spec!r}: want sim:DIR, "
-                             "yolo:IMAGES,LABELS,NAMES or coco:INSTANCES,IMAGES")
-    return samples
+    try:
+        return datasets.read_sources(specs, datasets.read_sim)
+    except ValueError as e:
+        raise SystemExit(str(e)) from e
 
 
 def preprocess(bgr, size):

@@ -1,9 +1,11 @@
 #!/usr/bin/python3
 # SPDX-License-Identifier: Apache-2.0
-"""Tests of training/: the annotation readers on small files written here,
-a one-step smoke run of train_diver.py for each architecture on a tiny sim
-data set, and the SSD and YOLO layout examples of export_layout_examples.py;
-the C++ onnx_detector_test then loads their exports.
+"""Tests of training/: the annotation readers on small files written here
+(diver boxes and gesture-labelled hands), the gesture CNN's crop rule and
+its LRN export, a one-step smoke run of train_diver.py for each
+architecture and of train_gesture.py on tiny sim data sets, and the SSD and
+YOLO layout examples of export_layout_examples.py; the C++
+onnx_detector_test and onnx_classifier_test then load their exports.
 
   /usr/bin/python3 training/tests/training_test.py --synth=build/sim/diverlink-synth \\
       --export_dir=build/training-smoke
@@ -19,6 +21,8 @@ import unittest
 
 import cv2
 import numpy as np
+import onnx
+import torch
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 TRAINING = os.path.dirname(HERE)
@@ -26,6 +30,8 @@ sys.path.insert(0, TRAINING)
 import datasets  # noqa: E402
 import export  # noqa: E402
 import export_layout_examples as examples  # noqa: E402
+import models  # noqa: E402
+import train_gesture  # noqa: E402
 
 ARGS = None
 
@@ -116,6 +122,154 @@ class CocoReaderTest(unittest.TestCase):
             datasets.read_coco(path, self.dir.name)
 
 
+def write_truth(path, frames):
+    """A sim truth.jsonl: one line per frame, each (transition, hands) with
+    hands as (side, gesture, box, visible_pixels)."""
+    with open(path, "w") as f:
+        for i, (transition, hands) in enumerate(frames):
+            f.write(json.dumps({
+                "frame": i, "image": f"{i:06d}.jpg",
+                "divers": [{"id": 0, "box": [10, 5, 60, 48], "transition": transition}],
+                "hands": [{"diver": 0, "side": side, "gesture": g, "box": box, "visible_pixels": px}
+                          for side, g, box, px in hands]}) + "\n")
+
+
+class SimHandsReaderTest(unittest.TestCase):
+    def setUp(self):
+        self.dir = tempfile.TemporaryDirectory()
+        self.episode = os.path.join(self.dir.name, "signer-1")
+        os.makedirs(self.episode)
+        for i in range(3):
+            write_image(os.path.join(self.episode, f"{i:06d}.jpg"))
+
+    def tearDown(self):
+        self.dir.cleanup()
+
+    def test_hands_are_named_by_gesture_and_small_ones_skipped(self):
+        write_truth(os.path.join(self.episode, "truth.jsonl"), [
+            (False, [("left", "ok", [40, 10, 52, 24], 150), ("right", "five", [12, 10, 24, 24], 40)]),
+            (True, [("left", "four", [40, 10, 52, 24], 150)]),
+            (True, []),  # The arms dropped between two tokens.
+        ])
+        samples = datasets.read_sim_hands(self.dir.name)
+        self.assertEqual([[b.name for b in s.boxes] for s in samples], [["ok"], ["four"], []])
+        self.assertEqual(samples[0].boxes[0], datasets.Box("ok", 40, 10, 52, 24))
+        self.assertEqual((samples[0].width, samples[0].height), (64, 48))
+        held = datasets.read_sim_hands(self.dir.name, transitions=False)
+        self.assertEqual([[b.name for b in s.boxes] for s in held], [["ok"], [], []])
+        self.assertEqual(train_gesture.hands(samples)[0][1:], ((40, 10, 12, 14), train_gesture.GESTURES.index("ok")))
+
+    def test_bad_line_is_named(self):
+        path = os.path.join(self.episode, "truth.jsonl")
+        write_truth(path, [(False, [])])
+        with open(path, "a") as f:
+            f.write('{"frame": 1, "image": "000001.jpg", "hands": [{"diver": 0, "box": [1, 2, 3, 4]}]}\n')
+        with self.assertRaisesRegex(datasets.LabelError, r"signer-1/truth\.jsonl:2: .*visible_pixels"):
+            datasets.read_sim_hands(self.dir.name)
+
+
+class HandLabelReadersTest(unittest.TestCase):
+    """A lab's own hand boxes, YOLO and COCO, with gestures.md's class names;
+    other classes (a "diver" box) are not gesture crops."""
+
+    def setUp(self):
+        self.dir = tempfile.TemporaryDirectory()
+        d = self.dir.name
+        for sub in ("images", "labels"):
+            os.makedirs(os.path.join(d, sub))
+        write_image(os.path.join(d, "images", "a.jpg"))
+        with open(os.path.join(d, "names.txt"), "w") as f:
+            f.write("\n".join(train_gesture.GESTURES + ("diver",)) + "\n")
+        self.yolo = [os.path.join(d, p) for p in ("images", "labels", "names.txt")]
+
+    def tearDown(self):
+        self.dir.cleanup()
+
+    def test_yolo_hands(self):
+        with open(os.path.join(self.dir.name, "labels", "a.txt"), "w") as f:
+            f.write("6 0.25 0.5 0.125 0.25\n9 0.75 0.5 0.125 0.25\n10 0.5 0.5 1 1\n")
+        items = train_gesture.hands(datasets.read_yolo(*self.yolo))
+        self.assertEqual([(box, train_gesture.GESTURES[c]) for _, box, c in items],
+                         [((12, 18, 8, 12), "left"), ((44, 18, 8, 12), "ok")])
+
+    def test_yolo_bad_class_names_the_line(self):
+        with open(os.path.join(self.dir.name, "labels", "a.txt"), "w") as f:
+            f.write("6 0.25 0.5 0.125 0.25\n12 0.5 0.5 0.1 0.1\n")
+        with self.assertRaisesRegex(datasets.LabelError, r"labels/a\.txt:2: class 12 outside 0-10"):
+            datasets.read_yolo(*self.yolo)
+
+    def test_coco_hands(self):
+        path = os.path.join(self.dir.name, "instances.json")
+        with open(path, "w") as f:
+            json.dump({"images": [{"id": 1, "file_name": "a.jpg", "width": 64, "height": 48}],
+                       "categories": [{"id": 3, "name": "pic"}, {"id": 4, "name": "right"},
+                                      {"id": 5, "name": "diver"}],
+                       "annotations": [{"image_id": 1, "category_id": 3, "bbox": [2, 3, 10, 12]},
+                                       {"image_id": 1, "category_id": 4, "bbox": [30, 3, 10, 12]},
+                                       {"image_id": 1, "category_id": 5, "bbox": [0, 0, 64, 48]}]}, f)
+        items = train_gesture.hands(datasets.read_coco(path, os.path.join(self.dir.name, "images")))
+        self.assertEqual([(box, train_gesture.GESTURES[c]) for _, box, c in items],
+                         [((2, 3, 10, 12), "pic"), ((30, 3, 10, 12), "right")])
+
+
+class GestureCropTest(unittest.TestCase):
+    """train_gesture.crop_square is perception/onnx_classifier.h's
+    CropSquare: the same cases as tests/onnx_classifier_test.cc."""
+
+    def coordinates(self):
+        ys, xs = np.mgrid[0:10, 0:20]
+        return np.dstack([xs, ys, np.full_like(xs, 7)]).astype(np.uint8)
+
+    def test_inside_and_outside_the_frame(self):
+        image = self.coordinates()
+        crop, origin = train_gesture.crop_square(image, (2, 3, 4, 2), 1.5)
+        self.assertEqual((crop.shape, origin), ((6, 6, 3), (1, 1)))
+        self.assertEqual(crop[5, 5].tolist(), [6, 6, 7])
+        crop, origin = train_gesture.crop_square(image, (10.3, 2.2, 3.4, 5), 1.25)
+        self.assertEqual((crop.shape, origin), ((6, 6, 3), (9, 2)))
+        crop, origin = train_gesture.crop_square(image, (-3, -3, 4, 4), 2.0)
+        self.assertEqual((crop.shape, origin), ((8, 8, 3), (-5, -5)))
+        self.assertEqual(crop[0, 0].tolist(), [0, 0, 7])
+        self.assertEqual(crop[4, 7].tolist(), [2, 0, 7])
+        self.assertEqual(crop[7, 7].tolist(), [2, 2, 7])
+        crop, _ = train_gesture.crop_square(image, (18, 8, 4, 4), 1.0)
+        self.assertEqual(crop[3, 3].tolist(), [19, 9, 7])
+
+    def test_bad_boxes(self):
+        image = self.coordinates()
+        for box in ((5, 5, 0, 4), (100, 100, 4, 4), (-30, 2, 4, 4)):
+            with self.assertRaises(ValueError):
+                train_gesture.crop_square(image, box, 1.25)
+
+    def test_mirroring_swaps_left_and_right_only(self):
+        g = train_gesture.GESTURES
+        swapped = {g[k]: g[train_gesture.MIRRORED.get(k, k)] for k in range(len(g))}
+        self.assertEqual(swapped["left"], "right")
+        self.assertEqual(swapped["right"], "left")
+        self.assertEqual(sum(a != b for a, b in swapped.items()), 2)
+
+
+class GestureExportTest(unittest.TestCase):
+    def test_lrn_exports_as_one_node_that_cv_dnn_reads(self):
+        torch.manual_seed(3)
+        model = models.GestureNet().eval()
+        with tempfile.TemporaryDirectory() as d:
+            path = os.path.join(d, "g.onnx")
+            export.export_onnx(model, path, ("probabilities",))
+            ops = [n.op_type for n in onnx.load(path).graph.node]
+            self.assertEqual(ops.count("LRN"), 2)
+            self.assertNotIn("Pow", ops)
+            self.assertEqual(ops[-1], "Softmax")
+            net = cv2.dnn.readNetFromONNX(path)
+        blob = np.random.default_rng(0).uniform(0, 1, (1, 3, 32, 32)).astype(np.float32)
+        net.setInput(blob)
+        expected = export.torch_outputs(model, blob)[0]
+        self.assertLess(np.abs(net.forward() - expected).max(), 1e-5)
+        self.assertAlmostEqual(float(expected.sum()), 1.0, places=5)
+        macs, params = models.count_macs_and_params(model)
+        self.assertEqual((macs, params), (16647424, 1136714))
+
+
 class SmokeRunTest(unittest.TestCase):
     """One optimiser step per architecture, then the export; the C++ test
     compares the exported networks with the reference outputs written here."""
@@ -138,6 +292,29 @@ class SmokeRunTest(unittest.TestCase):
                 self.assertTrue(os.path.exists(os.path.join(out, name)), f"{arch}: no {name}")
             with open(os.path.join(out, "metrics.json")) as f:
                 self.assertEqual(json.load(f)["steps"], 1)
+
+    def test_one_step_of_the_gesture_cnn(self):
+        if not ARGS.synth:
+            self.skipTest("no --synth binary given")
+        data = os.path.join(ARGS.export_dir, "gesture-data")
+        for split in ("train", "val"):
+            # Twelve frames: past the lead-in (at most 10) into a held token.
+            subprocess.run([ARGS.synth, "dataset", "--kind=signer", f"--split={split}",
+                            "--episodes=1", "--frames=12", f"--out={data}"],
+                           check=True, stdout=subprocess.DEVNULL)
+        out = os.path.join(ARGS.export_dir, "gesture")
+        subprocess.run([sys.executable, os.path.join(TRAINING, "train_gesture.py"),
+                        f"--train=sim:{data}/train", f"--val=sim:{data}/val",
+                        "--epochs=1", "--max_steps=1", "--batch=4", f"--out={out}"],
+                       check=True, stdout=subprocess.DEVNULL)
+        for name in ("model.onnx", "model.textproto", "reference.yml", "metrics.json"):
+            self.assertTrue(os.path.exists(os.path.join(out, name)), f"gesture: no {name}")
+        with open(os.path.join(out, "metrics.json")) as f:
+            metrics = json.load(f)
+        self.assertEqual(metrics["steps"], 1)
+        self.assertEqual(len(metrics["val"]["confusion"]), 10)
+        with open(os.path.join(out, "model.textproto")) as f:
+            self.assertIn("layout: OUTPUT_LAYOUT_CLASSIFIER", f.read())
 
 
 class LayoutExamplesTest(unittest.TestCase):
