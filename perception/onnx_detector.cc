@@ -3,6 +3,7 @@
 #include "perception/onnx_detector.h"
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -11,46 +12,21 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "common/textproto.h"
-#include "opencv2/imgproc.hpp"
 
 namespace diverlink::perception {
 namespace {
 
 // How many output tensors each layout reads.
 size_t OutputsOf(OutputLayout layout) {
-  return layout == OUTPUT_LAYOUT_YOLO ? 1 : 2;
+  if (layout == OUTPUT_LAYOUT_YOLO || layout == OUTPUT_LAYOUT_CLASSIFIER)
+    return 1;
+  return 2;
 }
 
 std::optional<ObjectClass> ClassOf(const std::string& name) {
   if (name == "diver") return ObjectClass::kDiver;
   if (name == "robot") return ObjectClass::kRobot;
   return std::nullopt;
-}
-
-absl::StatusOr<cv::dnn::Net> BuildNet(const LoadedDetectorModel& model) {
-  try {
-    cv::dnn::Net net = cv::dnn::readNetFromONNX(
-        reinterpret_cast<const char*>(model.onnx.data()), model.onnx.size());
-    if (net.empty()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(model.source, ": OpenCV built an empty network from ",
-                       model.description.onnx_file()));
-    }
-    net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
-    net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
-    return net;
-  } catch (const cv::Exception& e) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(model.source, ": OpenCV cannot read ",
-                     model.description.onnx_file(), ": ", e.what()));
-  }
-}
-
-std::vector<std::string> OutputNames(const DetectorModel& d,
-                                     const cv::dnn::Net& net) {
-  if (d.output_names_size() > 0)
-    return {d.output_names().begin(), d.output_names().end()};
-  return net.getUnconnectedOutLayersNames();
 }
 
 }  // namespace
@@ -75,12 +51,20 @@ absl::Status ValidateDetectorModel(const DetectorModel& m) {
     if (!(s > 0)) return bad("scale", "values must be positive, not ", s);
   }
   if (m.class_names_size() == 0) return bad("class_names", "missing");
-  if (std::none_of(m.class_names().begin(), m.class_names().end(),
-                   [](const std::string& n) { return ClassOf(n); }))
-    return bad("class_names", "none is \"diver\" or \"robot\"");
   if (m.layout() == OUTPUT_LAYOUT_UNSPECIFIED ||
       !OutputLayout_IsValid(m.layout()))
     return bad("layout", "missing or unknown");
+  const bool classifier = m.layout() == OUTPUT_LAYOUT_CLASSIFIER;
+  if (!classifier &&
+      std::none_of(m.class_names().begin(), m.class_names().end(),
+                   [](const std::string& n) { return ClassOf(n); }))
+    return bad("class_names", "none is \"diver\" or \"robot\"");
+  if (classifier && !(m.crop_scale() > 0 && std::isfinite(m.crop_scale())))
+    return bad("crop_scale", "a classifier needs a positive crop_scale, not ",
+               m.crop_scale());
+  if (!classifier && m.crop_scale() != 0)
+    return bad("crop_scale", "only a classifier (OUTPUT_LAYOUT_CLASSIFIER) ",
+               "crops; a detector's must be 0, not ", m.crop_scale());
   if (m.output_names_size() != 0 &&
       static_cast<size_t>(m.output_names_size()) != OutputsOf(m.layout()))
     return bad("output_names", OutputLayout_Name(m.layout()), " reads ",
@@ -122,10 +106,11 @@ absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> MakeDetectorModel(
   model->description = std::move(description);
   model->source = std::move(source);
   model->onnx = std::move(onnx);
-  absl::StatusOr<cv::dnn::Net> net = BuildNet(*model);
+  absl::StatusOr<OnnxNetwork> net = OnnxNetwork::Create(model);
   if (!net.ok()) return net.status();
-  const OutputLayout layout = model->description.layout();
-  const std::vector<std::string> names = OutputNames(model->description, *net);
+  const DetectorModel& d = model->description;
+  const OutputLayout layout = d.layout();
+  const std::vector<std::string>& names = net->output_names();
   if (names.size() != OutputsOf(layout)) {
     return absl::InvalidArgumentError(
         absl::StrCat(model->source, ": ", OutputLayout_Name(layout), " reads ",
@@ -133,10 +118,26 @@ absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> MakeDetectorModel(
                      names.size(), " (", absl::StrJoin(names, ", "), ")"));
   }
   for (const std::string& name : names) {
-    if (net->getLayerId(name) < 0) {
+    if (!net->HasLayer(name)) {
       return absl::InvalidArgumentError(absl::StrCat(
           model->source, ": output_names: the network has no output \"", name,
           "\""));
+    }
+  }
+  if (layout == OUTPUT_LAYOUT_CLASSIFIER) {
+    // A classifier's output size does not depend on the image: check it on
+    // a grey one now rather than at the first hand.
+    const cv::Mat grey(d.input_height(), d.input_width(), CV_8UC3,
+                       cv::Scalar::all(128));
+    if (absl::Status s = net->Forward(grey); !s.ok())
+      return absl::InvalidArgumentError(
+          absl::StrCat(model->source, ": ", s.message()));
+    const cv::Mat& out = net->outputs()[0];
+    if (out.total() != static_cast<size_t>(d.class_names_size())) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(model->source, ": class_names: ", d.class_names_size(),
+                       " names, the network's output \"", names[0], "\" has ",
+                       out.total(), " values"));
     }
   }
   return model;
@@ -144,75 +145,56 @@ absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> MakeDetectorModel(
 
 absl::StatusOr<std::unique_ptr<OnnxDetector>> OnnxDetector::Create(
     std::shared_ptr<const LoadedDetectorModel> model) {
-  absl::StatusOr<cv::dnn::Net> net = BuildNet(*model);
-  if (!net.ok()) return net.status();
-  return std::unique_ptr<OnnxDetector>(
-      new OnnxDetector(std::move(model), std::move(*net)));
+  if (model->description.layout() == OUTPUT_LAYOUT_CLASSIFIER) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        model->source,
+        ": is a crop classifier (OUTPUT_LAYOUT_CLASSIFIER), not a detector; "
+        "run it with OnnxClassifier"));
+  }
+  absl::StatusOr<OnnxNetwork> network = OnnxNetwork::Create(std::move(model));
+  if (!network.ok()) return network.status();
+  return std::unique_ptr<OnnxDetector>(new OnnxDetector(*std::move(network)));
 }
 
-OnnxDetector::OnnxDetector(std::shared_ptr<const LoadedDetectorModel> model,
-                           cv::dnn::Net net)
-    : model_(std::move(model)), net_(std::move(net)) {
-  const DetectorModel& d = model_->description;
-  output_names_ = OutputNames(d, net_);
+OnnxDetector::OnnxDetector(OnnxNetwork network) : network_(std::move(network)) {
+  const DetectorModel& d = network_.model().description;
   decoding_.input = cv::Size(d.input_width(), d.input_height());
   for (const std::string& name : d.class_names())
     decoding_.classes.push_back(ClassOf(name));
   decoding_.score_threshold = d.score_threshold();
   decoding_.nms_iou = d.nms_iou();
-  mean_ = cv::Scalar(d.mean(0), d.mean(1), d.mean(2));
-  scale_ = cv::Scalar(d.scale(0), d.scale(1), d.scale(2));
 }
 
 absl::StatusOr<std::vector<cv::Mat>> OnnxDetector::Forward(const cv::Mat& bgr) {
-  if (bgr.empty() || bgr.type() != CV_8UC3) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(model_->description.name(), ": needs a BGR8 image"));
-  }
-  // The training preprocessing (training/train_diver.py): area resize, then
-  // the channel order, then (value - mean) * scale per channel.
-  cv::resize(bgr, resized_, decoding_.input, 0, 0, cv::INTER_AREA);
-  if (model_->description.channel_order() == CHANNEL_ORDER_RGB)
-    cv::cvtColor(resized_, resized_, cv::COLOR_BGR2RGB);
-  resized_.convertTo(converted_, CV_32F);
-  cv::subtract(converted_, mean_, converted_);
-  cv::multiply(converted_, scale_, converted_);
-  cv::dnn::blobFromImage(converted_, blob_);
-  try {
-    net_.setInput(blob_);
-    net_.forward(outputs_, output_names_);
-  } catch (const cv::Exception& e) {
-    return absl::InternalError(absl::StrCat(model_->description.name(),
-                                            ": inference failed: ", e.what()));
-  }
-  return outputs_;
+  if (absl::Status s = network_.Forward(bgr); !s.ok()) return s;
+  return network_.outputs();
 }
 
 absl::StatusOr<std::vector<Detection>> OnnxDetector::Detect(
     const cv::Mat& bgr, absl::Time /*time*/) {
-  absl::StatusOr<std::vector<cv::Mat>> outputs = Forward(bgr);
-  if (!outputs.ok()) return outputs.status();
+  if (absl::Status s = network_.Forward(bgr); !s.ok()) return s;
+  const std::vector<cv::Mat>& outputs = network_.outputs();
   decoding_.image = bgr.size();
   absl::StatusOr<std::vector<Detection>> found;
-  switch (model_->description.layout()) {
+  switch (model().description.layout()) {
     case OUTPUT_LAYOUT_CLASSIFY_REGRESS:
-      found = DecodeClassifyRegress(*outputs, decoding_);
+      found = DecodeClassifyRegress(outputs, decoding_);
       break;
     case OUTPUT_LAYOUT_CENTER_GRID:
-      found = DecodeCenterGrid(*outputs, decoding_);
+      found = DecodeCenterGrid(outputs, decoding_);
       break;
     case OUTPUT_LAYOUT_SSD:
-      found = DecodeSsd(*outputs, decoding_);
+      found = DecodeSsd(outputs, decoding_);
       break;
     case OUTPUT_LAYOUT_YOLO:
-      found = DecodeYolo(*outputs, decoding_);
+      found = DecodeYolo(outputs, decoding_);
       break;
     default:
       return absl::InternalError("unchecked layout");
   }
   if (!found.ok()) {
     return absl::InvalidArgumentError(
-        absl::StrCat(model_->source, ": ", found.status().message()));
+        absl::StrCat(model().source, ": ", found.status().message()));
   }
   return found;
 }

@@ -6,9 +6,11 @@
 // and a lab's own SSD- or YOLO-style model alike.
 //
 // A DetectorModel is loaded and checked once and shared (immutable); each
-// OnnxDetector owns its own cv::dnn::Net built from the model's bytes,
-// because a Net is not safe to run from two threads. The detector is
-// stateless across frames.
+// OnnxDetector owns its own cv::dnn::Net built from the model's bytes
+// (onnx_network.h), because a Net is not safe to run from two threads. The
+// detector is stateless across frames. Crop classifiers
+// (OUTPUT_LAYOUT_CLASSIFIER) load the same way and run in OnnxClassifier
+// (onnx_classifier.h).
 
 #ifndef DIVERLINK_PERCEPTION_ONNX_DETECTOR_H_
 #define DIVERLINK_PERCEPTION_ONNX_DETECTOR_H_
@@ -18,23 +20,17 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "opencv2/dnn.hpp"
 #include "perception/detector_model.pb.h"
 #include "perception/detector_outputs.h"
 #include "perception/diver_detector.h"
+#include "perception/onnx_network.h"
 
 namespace diverlink::perception {
 
-// A checked model description and the ONNX bytes it names.
-struct LoadedDetectorModel {
-  DetectorModel description;
-  std::string source;  // The description's path, for messages.
-  std::vector<uchar> onnx;
-};
-
 // Reads the description at `path` (protobuf text) and the ONNX file beside
 // it, checks every field and that OpenCV can build the network with the
-// named outputs. Errors name the file and the field.
+// named outputs (for a classifier also that its output holds one value per
+// class). Errors name the file and the field.
 absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> LoadDetectorModel(
     const std::string& path);
 
@@ -49,6 +45,8 @@ absl::Status ValidateDetectorModel(const DetectorModel& model);
 
 class OnnxDetector : public DiverDetector {
  public:
+  // INVALID_ARGUMENT when the network cannot be built or the model is a
+  // crop classifier (OUTPUT_LAYOUT_CLASSIFIER: use OnnxClassifier).
   static absl::StatusOr<std::unique_ptr<OnnxDetector>> Create(
       std::shared_ptr<const LoadedDetectorModel> model);
 
@@ -61,20 +59,13 @@ class OnnxDetector : public DiverDetector {
   // training framework and for tools).
   absl::StatusOr<std::vector<cv::Mat>> Forward(const cv::Mat& bgr);
 
-  const LoadedDetectorModel& model() const { return *model_; }
+  const LoadedDetectorModel& model() const { return network_.model(); }
 
  private:
-  OnnxDetector(std::shared_ptr<const LoadedDetectorModel> model,
-               cv::dnn::Net net);
+  explicit OnnxDetector(OnnxNetwork network);
 
-  std::shared_ptr<const LoadedDetectorModel> model_;
-  cv::dnn::Net net_;
-  std::vector<std::string> output_names_;
+  OnnxNetwork network_;
   OutputDecoding decoding_;
-  cv::Scalar mean_, scale_;
-  // Reused buffers: a frame costs no allocation once sizes settle.
-  cv::Mat resized_, converted_, blob_;
-  std::vector<cv::Mat> outputs_;
 };
 
 }  // namespace diverlink::perception

@@ -1,0 +1,74 @@
+// SPDX-License-Identifier: Apache-2.0
+
+#include "perception/onnx_network.h"
+
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "opencv2/imgproc.hpp"
+
+namespace diverlink::perception {
+
+absl::StatusOr<OnnxNetwork> OnnxNetwork::Create(
+    std::shared_ptr<const LoadedDetectorModel> model) {
+  try {
+    cv::dnn::Net net = cv::dnn::readNetFromONNX(
+        reinterpret_cast<const char*>(model->onnx.data()), model->onnx.size());
+    if (net.empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(model->source, ": OpenCV built an empty network from ",
+                       model->description.onnx_file()));
+    }
+    net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
+    net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
+    return OnnxNetwork(std::move(model), std::move(net));
+  } catch (const cv::Exception& e) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(model->source, ": OpenCV cannot read ",
+                     model->description.onnx_file(), ": ", e.what()));
+  }
+}
+
+OnnxNetwork::OnnxNetwork(std::shared_ptr<const LoadedDetectorModel> model,
+                         cv::dnn::Net net)
+    : model_(std::move(model)), net_(std::move(net)) {
+  const DetectorModel& d = model_->description;
+  if (d.output_names_size() > 0) {
+    output_names_.assign(d.output_names().begin(), d.output_names().end());
+  } else {
+    output_names_ = net_.getUnconnectedOutLayersNames();
+  }
+  input_size_ = cv::Size(d.input_width(), d.input_height());
+  mean_ = cv::Scalar(d.mean(0), d.mean(1), d.mean(2));
+  scale_ = cv::Scalar(d.scale(0), d.scale(1), d.scale(2));
+}
+
+bool OnnxNetwork::HasLayer(const std::string& name) const {
+  return net_.getLayerId(name) >= 0;
+}
+
+absl::Status OnnxNetwork::Forward(const cv::Mat& bgr) {
+  if (bgr.empty() || bgr.type() != CV_8UC3) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(model_->description.name(), ": needs a BGR8 image"));
+  }
+  // The training preprocessing (training/train_diver.py, train_gesture.py):
+  // area resize, then the channel order, then (value - mean) * scale.
+  cv::resize(bgr, resized_, input_size_, 0, 0, cv::INTER_AREA);
+  if (model_->description.channel_order() == CHANNEL_ORDER_RGB)
+    cv::cvtColor(resized_, resized_, cv::COLOR_BGR2RGB);
+  resized_.convertTo(converted_, CV_32F);
+  cv::subtract(converted_, mean_, converted_);
+  cv::multiply(converted_, scale_, converted_);
+  cv::dnn::blobFromImage(converted_, blob_);
+  try {
+    net_.setInput(blob_);
+    net_.forward(outputs_, output_names_);
+  } catch (const cv::Exception& e) {
+    return absl::InternalError(absl::StrCat(model_->description.name(),
+                                            ": inference failed: ", e.what()));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace diverlink::perception
