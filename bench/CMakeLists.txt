@@ -33,3 +33,7 @@ target_link_libraries(box_tracker_bench PRIVATE diverlink_perception benchmark::
 add_executable(detector_bench detector_bench.cc)
 target_link_libraries(detector_bench PRIVATE diverlink_perception diverlink_sim benchmark::benchmark
                       diverlink_warnings)
+
+add_executable(gesture_bench gesture_bench.cc)
+target_link_libraries(gesture_bench PRIVATE diverlink_perception diverlink_sim benchmark::benchmark
+                      diverlink_warnings)

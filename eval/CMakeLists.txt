@@ -1,10 +1,11 @@
 # SPDX-License-Identifier: Apache-2.0
-# Evaluation tools: diverlink-eval (for now the MDPM tracker's accuracy on
-# synthetic and real frames; see README.md and ../docs/mdpm.md).
-add_library(diverlink_eval STATIC diver_eval.cc mdpm_eval.cc mdpm_figure.cc mdpm_metrics.cc)
+# Evaluation tools: diverlink-eval (the MDPM tracker's, the diver
+# detector's and the gesture pipeline's accuracy on synthetic and real
+# frames; see README.md).
+add_library(diverlink_eval STATIC diver_eval.cc gesture_eval.cc mdpm_eval.cc mdpm_figure.cc mdpm_metrics.cc)
 target_include_directories(diverlink_eval PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_eval
-  PUBLIC diverlink_perception diverlink_sim ${OpenCV_LIBS}
+  PUBLIC diverlink_perception diverlink_sim diverlink_fsm ${OpenCV_LIBS}
   PRIVATE absl::strings absl::str_format diverlink_warnings)
 
 add_executable(diverlink-eval main.cc)

@@ -9,8 +9,12 @@
 //   diverlink-eval diver [--model=models/diver-compact/model.textproto]
 //                  --split=val|test [--episodes=40] [--frames=10]
 //   diverlink-eval diver [--model=...] --real=../shared/data/real/pool-diver
+//   diverlink-eval gestures --split=val|test [--episodes=40] [--frames=60]
+//                  [--gesture_model=FILE] [--hand_colours=skin-air,...]
+//                  [--hold_frames=10]
+//   diverlink-eval gestures --real=../shared/data/real
 //
-// See eval/README.md and docs/mdpm.md.
+// See eval/README.md, docs/mdpm.md, docs/detectors.md and docs/gestures.md.
 
 #include <cstdio>
 #include <string>
@@ -19,9 +23,13 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/strings/str_split.h"
 #include "eval/diver_eval.h"
+#include "eval/gesture_eval.h"
 #include "eval/mdpm_eval.h"
 #include "opencv2/core/utility.hpp"
+#include "perception/builtin_models.h"
+#include "perception/region_gesture_recognizer.h"
 #include "sim/dataset.h"
 
 ABSL_FLAG(std::string, split, "",
@@ -40,8 +48,16 @@ ABSL_FLAG(std::string, model, "models/diver-compact/model.textproto",
 ABSL_FLAG(int, episodes, 40,
           "diver: episodes of each kind (swimmer, signer, diver-free).");
 ABSL_FLAG(std::string, real, "",
-          "mdpm: run on the real frames in this folder instead of the sim "
-          "(read in place; skipped when absent).");
+          "Run on the real frames in this folder instead of the sim (read in "
+          "place; skipped when absent). mdpm, diver: the pool-diver folder; "
+          "gestures: the folder holding hover/ and stills/.");
+ABSL_FLAG(std::string, gesture_model, "",
+          "gestures: the gesture CNN's description (detector_model.proto); "
+          "empty: the built-in gesture-cnn.");
+ABSL_FLAG(std::string, hand_colours, "skin-air,skin-water",
+          "gestures: hand colour presets of the region selector.");
+ABSL_FLAG(int, hold_frames, 10,
+          "gestures: the decoder's hold for the instruction videos.");
 
 namespace {
 
@@ -98,20 +114,71 @@ int Diver() {
   return s.ok() ? 0 : Fail(s);
 }
 
+absl::StatusOr<diverlink::eval::RecognizerFactory> RegionRecognizers() {
+  namespace perception = diverlink::perception;
+  const std::string path = absl::GetFlag(FLAGS_gesture_model);
+  auto model = path.empty() ? perception::LoadBuiltinDetectorModel(
+                                  perception::kDefaultGestureModel)
+                            : perception::LoadDetectorModel(path);
+  if (!model.ok()) return model.status();
+  auto bank = perception::BuiltinContourBank();
+  if (!bank.ok()) return bank.status();
+  perception::RegionGestureOptions options;
+  for (absl::string_view name :
+       absl::StrSplit(absl::GetFlag(FLAGS_hand_colours), ',')) {
+    auto ranges = perception::HandColourPreset(name);
+    if (!ranges.ok()) return ranges.status();
+    options.regions.colours.insert(options.regions.colours.end(),
+                                   ranges->begin(), ranges->end());
+  }
+  return diverlink::eval::RecognizerFactory(
+      [options, model = *model, bank = *bank]()
+          -> absl::StatusOr<std::unique_ptr<perception::GestureRecognizer>> {
+        auto r =
+            perception::RegionGestureRecognizer::Create(options, bank, model);
+        if (!r.ok()) return r.status();
+        return std::unique_ptr<perception::GestureRecognizer>(*std::move(r));
+      });
+}
+
+int Gestures() {
+  auto make = RegionRecognizers();
+  if (!make.ok()) return Fail(make.status());
+  if (const std::string real = absl::GetFlag(FLAGS_real); !real.empty()) {
+    const absl::Status s =
+        diverlink::eval::RunRealGestureEval(real, *make, stdout);
+    return s.ok() ? 0 : Fail(s);
+  }
+  auto split = diverlink::sim::SplitFromName(absl::GetFlag(FLAGS_split));
+  if (!split.ok()) return Fail(split.status());
+  diverlink::eval::GestureEvalOptions options;
+  options.split = *split;
+  options.episodes = absl::GetFlag(FLAGS_episodes);
+  if (absl::GetFlag(FLAGS_frames) > 0)
+    options.frames = absl::GetFlag(FLAGS_frames);
+  options.hold_frames = absl::GetFlag(FLAGS_hold_frames);
+  const absl::Status s =
+      diverlink::eval::RunGestureEval(options, *make, stdout);
+  return s.ok() ? 0 : Fail(s);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "diverlink-eval mdpm --split=val|test [--episodes_per_case=N] "
       "[--frames=N] [--out_dir=DIR] [--compare] | mdpm --real=DIR: accuracy "
-      "of the MDPM diver tracker.");
+      "of the MDPM diver tracker; diver ...: of a box diver detector; "
+      "gestures ...: of the gesture pipeline (see the file's comment).");
   std::vector<char*> args = absl::ParseCommandLine(argc, argv);
   // One core, as the timings in docs/mdpm.md are stated.
   cv::setNumThreads(1);
   const std::string command = args.size() > 1 ? args[1] : "";
   if (command == "mdpm") return Mdpm();
   if (command == "diver") return Diver();
+  if (command == "gestures") return Gestures();
   std::fprintf(stderr,
-               "diverlink-eval: give a command: mdpm or diver (--help)\n");
+               "diverlink-eval: give a command: mdpm, diver or gestures "
+               "(--help)\n");
   return 2;
 }

@@ -5,13 +5,16 @@
 diverlink_proto_library(diverlink_detector_model_proto PROTOS perception/detector_model.proto
   PROTO_ROOT ${PROJECT_SOURCE_DIR})
 
-# Compile the shipped default model into the library (builtin_models.h).
+# Compile the shipped models into the library (builtin_models.h).
 set(DIVER_COMPACT_DIR ${PROJECT_SOURCE_DIR}/models/diver-compact)
+set(GESTURE_CNN_DIR ${PROJECT_SOURCE_DIR}/models/gesture-cnn)
 file(READ ${DIVER_COMPACT_DIR}/model.textproto DIVER_COMPACT_DESCRIPTION)
-set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${DIVER_COMPACT_DIR}/model.textproto)
+file(READ ${GESTURE_CNN_DIR}/model.textproto GESTURE_CNN_DESCRIPTION)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
+  ${DIVER_COMPACT_DIR}/model.textproto ${GESTURE_CNN_DIR}/model.textproto)
 configure_file(builtin_models.cc.in ${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc @ONLY)
 set_source_files_properties(${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc
-  PROPERTIES OBJECT_DEPENDS ${DIVER_COMPACT_DIR}/model.onnx)
+  PROPERTIES OBJECT_DEPENDS "${DIVER_COMPACT_DIR}/model.onnx;${GESTURE_CNN_DIR}/model.onnx")
 
 # The reference hand outlines of the region selector (hand_regions.h).
 set(HAND_CONTOURS_FILE ${PROJECT_SOURCE_DIR}/models/hand-contours/bank.yml)
@@ -21,7 +24,7 @@ configure_file(builtin_contour_bank.cc.in ${CMAKE_CURRENT_BINARY_DIR}/builtin_co
 
 add_library(diverlink_perception STATIC
   image_decoder.cc mdpm.cc mdpm_detector.cc box_tracker.cc detector_outputs.cc onnx_detector.cc onnx_network.cc onnx_classifier.cc
-  gesture_recognizer.cc hand_regions.cc
+  gesture_recognizer.cc hand_regions.cc region_gesture_recognizer.cc
   ${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc ${CMAKE_CURRENT_BINARY_DIR}/builtin_contour_bank.cc)
 target_include_directories(diverlink_perception PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_perception PUBLIC diverlink_detector_model_proto diverlink_fsm ${OpenCV_LIBS} Eigen3::Eigen absl::status absl::statusor absl::strings absl::time

@@ -15,7 +15,7 @@ namespace {
 
 struct NamedPreset {
   const char* name;
-  std::vector<HsvRange> ranges;
+  std::vector<HandColourRange> ranges;
 };
 
 // The presets (docs/gestures.md gives their origin). Skin in air spans hue
@@ -68,7 +68,7 @@ int WaterHue(const cv::Mat& hsv) {
                           histogram.begin());
 }
 
-void AddRange(const cv::Mat& hsv, const HsvRange& r, int water_hue,
+void AddRange(const cv::Mat& hsv, const HandColourRange& r, int water_hue,
               cv::Mat& scratch, cv::Mat& mask) {
   auto add = [&](int hue_low, int hue_high) {
     cv::inRange(hsv, cv::Scalar(hue_low, r.sat_low, r.val_low),
@@ -119,7 +119,8 @@ std::vector<cv::Point> CurvaturePoints(const std::vector<cv::Point>& contour,
 
 }  // namespace
 
-absl::StatusOr<std::vector<HsvRange>> HandColourPreset(absl::string_view name) {
+absl::StatusOr<std::vector<HandColourRange>> HandColourPreset(
+    absl::string_view name) {
   for (const NamedPreset& p : Presets()) {
     if (name == p.name) return p.ranges;
   }
@@ -256,7 +257,7 @@ absl::StatusOr<std::vector<HandRegion>> HandRegionSelector::Select(
   mask_.create(hsv_.size(), CV_8U);
   mask_.setTo(0);
   const int water_hue = WaterHue(hsv_);
-  for (const HsvRange& r : options_.colours) {
+  for (const HandColourRange& r : options_.colours) {
     AddRange(hsv_, r, water_hue, range_mask_, mask_);
   }
   // Close pinholes and one-pixel cracks (opening would cut thin fingers).

@@ -35,7 +35,7 @@ namespace diverlink::perception {
 // A box in HSV. Hue bounds may wrap (low > high means low..179 and 0..high);
 // with hue_relative_to_water they are offsets from the frame's water hue
 // (-179..179) and do not wrap.
-struct HsvRange {
+struct HandColourRange {
   int hue_low = 0, hue_high = 179;
   int sat_low = 0, sat_high = 255;
   int val_low = 0, val_high = 255;
@@ -46,7 +46,8 @@ struct HsvRange {
 // in air), "skin-water" (bare hands under water, relative to the water's
 // hue), "glove-black", "glove-blue", "glove-yellow", "glove-white".
 // NOT_FOUND, listing the names, for any other name.
-absl::StatusOr<std::vector<HsvRange>> HandColourPreset(absl::string_view name);
+absl::StatusOr<std::vector<HandColourRange>> HandColourPreset(
+    absl::string_view name);
 std::vector<std::string> HandColourPresetNames();
 
 // Reference hand outlines, one or more per gesture, to tell hands from
@@ -90,12 +91,13 @@ class ContourBank {
 absl::StatusOr<std::shared_ptr<const ContourBank>> BuiltinContourBank();
 
 struct HandRegionOptions {
-  std::vector<HsvRange> colours;  // Union of ranges; empty selects nothing.
+  std::vector<HandColourRange>
+      colours;  // Union of ranges; empty selects nothing.
   // Segmentation runs on the frame scaled by this factor (speed).
   double analysis_scale = 0.5;
   double blur_sigma = 1.2;  // Pixels of the analysed image.
   // Region area as a share of the frame.
-  double min_area = 0.0004, max_area = 0.05;
+  double min_area = 0.0002, max_area = 0.05;
   // Regions whose closest bank shape is farther than this are not hands.
   double max_shape_distance = 0.6;
   int max_regions = 4;  // The best-matching regions returned.

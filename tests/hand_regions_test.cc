@@ -16,7 +16,9 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "opencv2/imgproc.hpp"
+#include "perception/builtin_models.h"
 #include "perception/gesture_recognizer.h"
+#include "perception/region_gesture_recognizer.h"
 #include "sim/hand.h"
 
 namespace diverlink::perception {
@@ -185,6 +187,23 @@ TEST(HandRegionSelectorTest, RefusesNonBgrImages) {
             absl::StatusCode::kInvalidArgument);
   cv::Mat grey(48, 64, CV_8U, cv::Scalar(0));
   EXPECT_EQ(selector.Select(grey, absl::UnixEpoch()).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+TEST(RegionGestureRecognizerTest, NeedsAClassifierOfTheTenGestures) {
+  auto diver = LoadBuiltinDetectorModel(kDefaultDiverModel);
+  ASSERT_TRUE(diver.ok()) << diver.status();
+  auto wrong = RegionGestureRecognizer::Create({}, Bank(), *diver);
+  ASSERT_EQ(wrong.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(wrong.status().message(), HasSubstr("builtin:diver-compact"));
+  EXPECT_THAT(wrong.status().message(), HasSubstr("ten gestures"));
+
+  auto gestures = LoadBuiltinDetectorModel(kDefaultGestureModel);
+  ASSERT_TRUE(gestures.ok()) << gestures.status();
+  EXPECT_TRUE(RegionGestureRecognizer::Create({}, Bank(), *gestures).ok());
+  EXPECT_EQ(RegionGestureRecognizer::Create({}, nullptr, *gestures)
+                .status()
+                .code(),
             absl::StatusCode::kInvalidArgument);
 }
 

@@ -1,0 +1,108 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// Gesture pipeline speed on one core (the target for pipeline A,
+// region selection + the 32x32 CNN: >= 200 frames/s at 640x480, JPEG decode
+// included): a 640x480 pool frame of a diver signing, decoded and
+// recognised per iteration; also region selection alone.
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "benchmark/benchmark.h"
+#include "opencv2/core/utility.hpp"
+#include "opencv2/imgcodecs.hpp"
+#include "perception/builtin_models.h"
+#include "perception/region_gesture_recognizer.h"
+#include "sim/renderer.h"
+#include "sim/simulation.h"
+
+namespace diverlink {
+namespace {
+
+// A diver 2 m away in the pool holding a token, as the camera sends it.
+const std::vector<uchar>& Jpeg() {
+  static const std::vector<uchar>* jpeg = [] {
+    sim::Scenario s;
+    s.set_preset("pool");
+    s.set_seed(11);
+    s.set_frames(20);
+    s.mutable_camera()->mutable_position()->set_z(-1.5f);
+    sim::Signer* signer = s.add_signer();
+    signer->set_distance_m(2.0f);
+    signer->set_instruction("STOP HOVER GO");
+    signer->set_lead_in_frames(0);
+    signer->set_hold_frames(14);
+    auto simulation = sim::Simulation::Create(s);
+    sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
+    auto* out = new std::vector<uchar>;
+    cv::imencode(".jpg", renderer.Render(simulation->At(7), 7, nullptr), *out,
+                 {cv::IMWRITE_JPEG_QUALITY, 90});
+    return out;
+  }();
+  return *jpeg;
+}
+
+perception::RegionGestureOptions Options() {
+  perception::RegionGestureOptions options;
+  for (const char* preset : {"skin-air", "skin-water"}) {
+    auto ranges = perception::HandColourPreset(preset);
+    options.regions.colours.insert(options.regions.colours.end(),
+                                   ranges->begin(), ranges->end());
+  }
+  return options;
+}
+
+void BM_RegionCnnDecodeAndRecognize(benchmark::State& state) {
+  cv::setNumThreads(1);
+  auto model =
+      perception::LoadBuiltinDetectorModel(perception::kDefaultGestureModel);
+  auto bank = perception::BuiltinContourBank();
+  if (!model.ok() || !bank.ok()) {
+    state.SkipWithError("cannot load the built-in gesture model or bank");
+    return;
+  }
+  auto recognizer =
+      perception::RegionGestureRecognizer::Create(Options(), *bank, *model);
+  if (!recognizer.ok()) {
+    state.SkipWithError(std::string(recognizer.status().message()).c_str());
+    return;
+  }
+  int64_t hands = 0;
+  absl::Time t = absl::UnixEpoch();
+  for (auto _ : state) {
+    const cv::Mat image = cv::imdecode(Jpeg(), cv::IMREAD_COLOR);
+    auto found = (*recognizer)->Recognize(image, t);
+    hands += found.ok() ? static_cast<int64_t>(found->size()) : 0;
+    t += absl::Milliseconds(100);
+  }
+  state.counters["frames/s"] = benchmark::Counter(
+      static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["hands"] =
+      static_cast<double>(hands) / static_cast<double>(state.iterations());
+}
+BENCHMARK(BM_RegionCnnDecodeAndRecognize)->Unit(benchmark::kMillisecond);
+
+void BM_RegionSelectionOnly(benchmark::State& state) {
+  cv::setNumThreads(1);
+  auto bank = perception::BuiltinContourBank();
+  if (!bank.ok()) {
+    state.SkipWithError("cannot load the built-in contour bank");
+    return;
+  }
+  perception::HandRegionSelector selector(Options().regions, *bank);
+  const cv::Mat image = cv::imdecode(Jpeg(), cv::IMREAD_COLOR);
+  int64_t regions = 0;
+  for (auto _ : state) {
+    auto found = selector.Select(image, absl::UnixEpoch());
+    regions += found.ok() ? static_cast<int64_t>(found->size()) : 0;
+  }
+  state.counters["regions"] =
+      static_cast<double>(regions) / static_cast<double>(state.iterations());
+}
+BENCHMARK(BM_RegionSelectionOnly)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace diverlink
+
+BENCHMARK_MAIN();
