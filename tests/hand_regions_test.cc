@@ -201,10 +201,9 @@ TEST(RegionGestureRecognizerTest, NeedsAClassifierOfTheTenGestures) {
   auto gestures = LoadBuiltinDetectorModel(kDefaultGestureModel);
   ASSERT_TRUE(gestures.ok()) << gestures.status();
   EXPECT_TRUE(RegionGestureRecognizer::Create({}, Bank(), *gestures).ok());
-  EXPECT_EQ(RegionGestureRecognizer::Create({}, nullptr, *gestures)
-                .status()
-                .code(),
-            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(
+      RegionGestureRecognizer::Create({}, nullptr, *gestures).status().code(),
+      absl::StatusCode::kInvalidArgument);
 }
 
 TEST(AssignSidesTest, TheHandOnTheImageRightIsTheDiversLeft) {
