@@ -52,6 +52,13 @@ ABSL_FLAG(std::string, diver_model, "",
           "empty: the built-in models/diver-compact.");
 ABSL_FLAG(int, perception_threads, 1,
           "Threads OpenCV may use for one frame's inference.");
+ABSL_FLAG(std::string, gesture_model, "",
+          "Gesture CNN description (a crop classifier, detector_model.proto); "
+          "empty: the built-in models/gesture-cnn.");
+ABSL_FLAG(std::vector<std::string>, hand_colours,
+          std::vector<std::string>({"skin-air", "skin-water"}),
+          "Hand colour presets of sessions that name none, comma-separated "
+          "(docs/gestures.md).");
 ABSL_FLAG(std::string, port_file, "",
           "Write the first bound address's port to this file once serving (for "
           "scripts).");
@@ -113,6 +120,8 @@ absl::StatusOr<ServerOptions> OptionsFromFlags() {
   OverrideIfGiven(FLAGS_shutdown_grace, options.shutdown_grace);
   OverrideIfGiven(FLAGS_diver_model, options.diver_model);
   OverrideIfGiven(FLAGS_perception_threads, options.perception_threads);
+  OverrideIfGiven(FLAGS_gesture_model, options.gesture_model);
+  OverrideIfGiven(FLAGS_hand_colours, options.hand_colours);
   return options;
 }
 

@@ -7,6 +7,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/textproto.h"
+#include "perception/hand_regions.h"
 #include "server/config.pb.h"
 
 namespace diverlink::server {
@@ -73,6 +74,15 @@ absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
   if (config.has_perception_threads()) {
     options.perception_threads = static_cast<int>(config.perception_threads());
   }
+  if (config.has_gesture_model()) {
+    std::filesystem::path file(config.gesture_model());
+    if (!file.empty() && file.is_relative()) file = dir / file;
+    options.gesture_model = file.string();
+  }
+  if (config.hand_colours_size() > 0) {
+    options.hand_colours.assign(config.hand_colours().begin(),
+                                config.hand_colours().end());
+  }
   if (absl::Status s = ValidateOptions(options); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
   }
@@ -105,6 +115,11 @@ absl::Status ValidateOptions(const ServerOptions& o) {
     return bad("watch_queue_size: must be at least 1");
   if (o.perception_threads < 1 || o.perception_threads > 64)
     return bad("perception_threads: must be 1-64");
+  if (o.hand_colours.empty()) return bad("hand_colours: name at least one");
+  for (const std::string& name : o.hand_colours) {
+    if (absl::Status s = perception::HandColourPreset(name).status(); !s.ok())
+      return bad(absl::StrCat("hand_colours: ", s.message()));
+  }
   if (o.shutdown_grace < absl::ZeroDuration())
     return bad("shutdown_grace: must be >= 0");
   return absl::OkStatus();

@@ -39,6 +39,9 @@ struct ServerOptions {
   // A detector_model.proto description; empty: the built-in diver model.
   std::string diver_model;
   int perception_threads = 1;
+  // A crop-classifier description; empty: the built-in gesture CNN.
+  std::string gesture_model;
+  std::vector<std::string> hand_colours = {"skin-air", "skin-water"};
 };
 
 // Reads a config file over `options`: fields the file sets replace those in

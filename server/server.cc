@@ -18,6 +18,7 @@
 #include "grpcpp/server_builder.h"
 #include "opencv2/core/utility.hpp"
 #include "perception/builtin_models.h"
+#include "perception/region_gesture_recognizer.h"
 #include "server/log.h"
 
 namespace diverlink::server {
@@ -86,6 +87,37 @@ absl::StatusOr<SessionDefaults> LoadSessionDefaults(
         absl::StrCat("setting diver_model: ", model.status().message()));
   }
   d.diver_model = *std::move(model);
+  auto gesture_model =
+      options.gesture_model.empty()
+          ? perception::LoadBuiltinDetectorModel(
+                perception::kDefaultGestureModel)
+          : perception::LoadDetectorModel(options.gesture_model);
+  if (!gesture_model.ok()) {
+    return absl::Status(gesture_model.status().code(),
+                        absl::StrCat("setting gesture_model: ",
+                                     gesture_model.status().message()));
+  }
+  auto bank = perception::BuiltinContourBank();
+  if (!bank.ok()) return bank.status();
+  for (const std::string& name : options.hand_colours) {
+    auto ranges = perception::HandColourPreset(name);
+    if (!ranges.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("setting hand_colours: ", ranges.status().message()));
+    }
+    d.gestures.regions.colours.insert(d.gestures.regions.colours.end(),
+                                      ranges->begin(), ranges->end());
+  }
+  // Checked here, once, so that a model that is not a gesture classifier
+  // stops the server rather than every session.
+  if (auto probe = perception::RegionGestureRecognizer::Create(
+          d.gestures, *bank, *gesture_model);
+      !probe.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("setting gesture_model: ", probe.status().message()));
+  }
+  d.gesture_model = *std::move(gesture_model);
+  d.contour_bank = *std::move(bank);
   return d;
 }
 

@@ -39,13 +39,16 @@ absl::Status CheckPipelines(const v1::PipelineConfig& p,
         "diver detector DIVER_DETECTOR_CNN: this server has no diver model; "
         "use DIVER_DETECTOR_MDPM or DIVER_DETECTOR_NONE");
   }
-  if (p.gesture_recognizer() != v1::GESTURE_RECOGNIZER_UNSPECIFIED &&
-      p.gesture_recognizer() != v1::GESTURE_RECOGNIZER_NONE) {
+  const bool region_cnn = defaults.gesture_model && defaults.contour_bank;
+  if (p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_DETECTOR ||
+      (p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_REGION_CNN &&
+       !region_cnn)) {
     return absl::UnimplementedError(
         absl::StrCat("gesture recognizer ",
                      v1::GestureRecognizer_Name(p.gesture_recognizer()),
-                     " is not available in this server; send client_token or "
-                     "use GESTURE_RECOGNIZER_NONE"));
+                     " is not available in this server; use ",
+                     region_cnn ? "GESTURE_RECOGNIZER_REGION_CNN, " : "",
+                     "GESTURE_RECOGNIZER_NONE or send client_token"));
   }
   if (p.marker_mode() == v1::MARKER_MODE_MARKERS_ONLY ||
       p.marker_mode() == v1::MARKER_MODE_BOTH) {
@@ -65,7 +68,9 @@ v1::PipelineConfig EffectivePipelines(const v1::PipelineConfig& requested,
                                               : v1::DIVER_DETECTOR_NONE);
   }
   if (p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_UNSPECIFIED) {
-    p.set_gesture_recognizer(v1::GESTURE_RECOGNIZER_NONE);
+    p.set_gesture_recognizer(defaults.gesture_model && defaults.contour_bank
+                                 ? v1::GESTURE_RECOGNIZER_REGION_CNN
+                                 : v1::GESTURE_RECOGNIZER_NONE);
   }
   if (p.marker_mode() == v1::MARKER_MODE_UNSPECIFIED) {
     p.set_marker_mode(v1::MARKER_MODE_GESTURES_ONLY);
@@ -105,6 +110,36 @@ absl::StatusOr<perception::MdpmParams> MdpmParamsFrom(
     return absl::InvalidArgumentError(absl::StrCat("pipelines.", s.message()));
   }
   return p;
+}
+
+// The region pipeline's settings: the server's, with the session's on top.
+absl::StatusOr<perception::RegionGestureOptions> GestureOptionsFrom(
+    const v1::GestureOptions& o, const SessionDefaults& defaults) {
+  perception::RegionGestureOptions options = defaults.gestures;
+  if (o.hand_colours_size() > 0) {
+    options.regions.colours.clear();
+    for (const std::string& name : o.hand_colours()) {
+      auto ranges = perception::HandColourPreset(name);
+      if (!ranges.ok()) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "pipelines.gestures.hand_colours: ", ranges.status().message()));
+      }
+      options.regions.colours.insert(options.regions.colours.end(),
+                                     ranges->begin(), ranges->end());
+    }
+  }
+  if (o.min_confidence() < 0 || o.min_confidence() > 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("pipelines.gestures.min_confidence: ", o.min_confidence(),
+                     " is not in (0, 1]"));
+  }
+  if (o.min_confidence() > 0) options.min_confidence = o.min_confidence();
+  return options;
+}
+
+v1::HandSide ToProto(perception::HandSide side) {
+  return side == perception::HandSide::kLeft ? v1::HAND_SIDE_LEFT
+                                             : v1::HAND_SIDE_RIGHT;
 }
 
 void SetBox(const cv::Rect2f& r, int width, int height, v1::BoundingBox& px,
@@ -183,17 +218,29 @@ absl::StatusOr<std::shared_ptr<Session>> Session::Create(
     default:
       break;
   }
+  std::unique_ptr<perception::GestureRecognizer> recognizer;
+  if (EffectivePipelines(open.pipelines(), defaults).gesture_recognizer() ==
+      v1::GESTURE_RECOGNIZER_REGION_CNN) {
+    auto gesture_options =
+        GestureOptionsFrom(open.pipelines().gestures(), defaults);
+    if (!gesture_options.ok()) return gesture_options.status();
+    auto region = perception::RegionGestureRecognizer::Create(
+        *std::move(gesture_options), defaults.contour_bank,
+        defaults.gesture_model);
+    if (!region.ok()) return region.status();
+    recognizer = *std::move(region);
+  }
   return std::shared_ptr<Session>(new Session(
       std::move(id), open, std::move(grammar_name), std::move(grammar), options,
-      std::move(detector), defaults, now));
+      std::move(detector), std::move(recognizer), defaults, now));
 }
 
-Session::Session(std::string id, const v1::OpenSession& open,
-                 std::string grammar_name,
-                 std::shared_ptr<const fsm::Grammar> grammar,
-                 fsm::DecoderOptions options,
-                 std::unique_ptr<perception::DiverDetector> diver_detector,
-                 const SessionDefaults& defaults, absl::Time now)
+Session::Session(
+    std::string id, const v1::OpenSession& open, std::string grammar_name,
+    std::shared_ptr<const fsm::Grammar> grammar, fsm::DecoderOptions options,
+    std::unique_ptr<perception::DiverDetector> diver_detector,
+    std::unique_ptr<perception::GestureRecognizer> gesture_recognizer,
+    const SessionDefaults& defaults, absl::Time now)
     : id_(std::move(id)),
       robot_(open.robot()),
       pipelines_(EffectivePipelines(open.pipelines(), defaults)),
@@ -204,7 +251,8 @@ Session::Session(std::string id, const v1::OpenSession& open,
       watch_queue_size_(defaults.watch_queue_size),
       create_time_(now),
       decoder_(std::move(grammar), options),
-      diver_detector_(std::move(diver_detector)) {
+      diver_detector_(std::move(diver_detector)),
+      gesture_recognizer_(std::move(gesture_recognizer)) {
   // MDPM reports one trajectory per frame and is its own tracker; box
   // detectors on a stream get the Kalman tracker.
   if (diver_detector_ && !diver_detector_->needs_sequence() &&
@@ -283,7 +331,13 @@ void Session::ProcessFrame(const v1::Frame& frame, absl::Time received,
     last_capture_time_ = std::max(last_capture_time_, capture_time);
     last_frame_time_ = received;
     RecordFrameRate(received);
-    if (!decoded.empty()) DetectDiver(decoded, last_capture_time_, result);
+    if (!decoded.empty()) {
+      DetectDiver(decoded, last_capture_time_, result);
+      std::optional<fsm::GesturePair> seen =
+          RecognizeGestures(decoded, last_capture_time_, result);
+      // A client's own token wins over what the server sees.
+      if (!frame.has_client_token()) observation = seen;
+    }
 
     if (pending_reset_) {
       v1::DecoderEvent* e = result.add_events();
@@ -387,6 +441,34 @@ void Session::DetectDiver(const cv::Mat& image, absl::Time capture_time,
   }
   ToProto(absl::Now() - start,
           *result.mutable_timings()->mutable_diver_detection());
+}
+
+std::optional<fsm::GesturePair> Session::RecognizeGestures(
+    const cv::Mat& image, absl::Time capture_time, v1::FrameResult& result) {
+  if (!gesture_recognizer_) return std::nullopt;
+  const absl::Time start = absl::Now();
+  cv::Mat bgr = image;
+  if (image.channels() == 1) cv::cvtColor(image, bgr, cv::COLOR_GRAY2BGR);
+  absl::StatusOr<std::vector<perception::HandDetection>> hands =
+      gesture_recognizer_->Recognize(bgr, capture_time);
+  ToProto(absl::Now() - start,
+          *result.mutable_timings()->mutable_gesture_recognition());
+  if (!hands.ok()) {
+    // As for diver detection: the frame stands, the decoder sees no token.
+    LOG_ERROR("session ", id_,
+              ": gesture recognition failed: ", hands.status().ToString());
+    return std::nullopt;
+  }
+  for (const perception::HandDetection& h : *hands) {
+    v1::HandDetection* out = result.add_hands();
+    out->set_gesture(ToProto(h.gesture));
+    out->set_side(ToProto(h.side));
+    SetBox(h.box, image.cols, image.rows, *out->mutable_box(),
+           *out->mutable_normalized_box());
+    out->set_confidence(h.confidence);
+    out->set_source(v1::DETECTION_SOURCE_REGION_CNN);
+  }
+  return perception::TokenOf(*hands);
 }
 
 void Session::RecordFrameRate(absl::Time received) {

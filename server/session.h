@@ -27,8 +27,11 @@
 #include "fsm/decoder.h"
 #include "perception/box_tracker.h"
 #include "perception/diver_detector.h"
+#include "perception/gesture_recognizer.h"
+#include "perception/hand_regions.h"
 #include "perception/image_decoder.h"
 #include "perception/onnx_detector.h"
+#include "perception/region_gesture_recognizer.h"
 #include "server/watch_queue.h"
 
 namespace diverlink::server {
@@ -49,6 +52,12 @@ struct SessionDefaults {
   // Streams report the box tracker's stable boxes and track ids; one-image
   // analysis (false) reports the detector's boxes as they are.
   bool track_divers = true;
+  // The region-selection gesture pipeline: its CNN and contour bank (null:
+  // the server offers no gesture recognition) and the default settings
+  // (hand colours from the server's hand_colours).
+  std::shared_ptr<const perception::LoadedDetectorModel> gesture_model;
+  std::shared_ptr<const perception::ContourBank> contour_bank;
+  perception::RegionGestureOptions gestures;
 };
 
 class Session {
@@ -100,6 +109,7 @@ class Session {
           std::shared_ptr<const fsm::Grammar> grammar,
           fsm::DecoderOptions options,
           std::unique_ptr<perception::DiverDetector> diver_detector,
+          std::unique_ptr<perception::GestureRecognizer> gesture_recognizer,
           const SessionDefaults& defaults, absl::Time now);
 
   absl::Status CheckFrame(const v1::Frame& frame) const
@@ -110,6 +120,12 @@ class Session {
   // Runs the session's diver detector, if any, on a decoded frame.
   void DetectDiver(const cv::Mat& image, absl::Time capture_time,
                    v1::FrameResult& result) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Runs the session's gesture recognizer, if any, on a decoded frame and
+  // returns the token its hands make.
+  std::optional<fsm::GesturePair> RecognizeGestures(const cv::Mat& image,
+                                                    absl::Time capture_time,
+                                                    v1::FrameResult& result)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const std::string id_;
   const v1::RobotInfo robot_;
@@ -128,6 +144,9 @@ class Session {
   std::unique_ptr<perception::DiverDetector> diver_detector_
       ABSL_GUARDED_BY(mu_);
   std::unique_ptr<perception::BoxTracker> box_tracker_ ABSL_GUARDED_BY(mu_);
+  // The gesture recognizer (null: the decoder sees client tokens only).
+  std::unique_ptr<perception::GestureRecognizer> gesture_recognizer_
+      ABSL_GUARDED_BY(mu_);
   std::optional<uint64_t> last_sequence_ ABSL_GUARDED_BY(mu_);
   absl::Time last_capture_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   absl::Time last_frame_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();

@@ -42,6 +42,10 @@ TEST(OptionsTest, ShippedExampleConfigHoldsTheBuiltInDefaults) {
             defaults.max_watchers_per_session);
   EXPECT_EQ(from_file.watch_queue_size, defaults.watch_queue_size);
   EXPECT_EQ(from_file.shutdown_grace, defaults.shutdown_grace);
+  EXPECT_EQ(from_file.diver_model, defaults.diver_model);
+  EXPECT_EQ(from_file.perception_threads, defaults.perception_threads);
+  EXPECT_EQ(from_file.gesture_model, defaults.gesture_model);
+  EXPECT_EQ(from_file.hand_colours, defaults.hand_colours);
   EXPECT_TRUE(from_file.grammars.empty());
 }
 
@@ -74,6 +78,13 @@ TEST(OptionsTest, BadValuesAreNamedWithTheFile) {
 
   s = ApplyConfigFile(ConfigFile("session_ttl { seconds: -1 }\n"), options);
   EXPECT_THAT(std::string(s.message()), HasSubstr("session_ttl"));
+
+  s = ApplyConfigFile(ConfigFile("hand_colours: \"skin-martian\"\n"), options);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(s.message()),
+              HasSubstr("setting hand_colours: unknown hand colour preset "
+                        "\"skin-martian\""));
+  EXPECT_EQ(options.hand_colours, ServerOptions().hand_colours);
 
   EXPECT_EQ(ApplyConfigFile("/nonexistent.textproto", options).code(),
             absl::StatusCode::kNotFound);

@@ -454,10 +454,25 @@ TEST_F(ServerTest, OpenErrorsAreClear) {
   {
     v1::OpenSession o;
     o.mutable_pipelines()->set_gesture_recognizer(
-        v1::GESTURE_RECOGNIZER_REGION_CNN);
+        v1::GESTURE_RECOGNIZER_DETECTOR);
     cases.push_back({"unavailable pipeline", o,
                      absl::StatusCode::kUnimplemented,
-                     "GESTURE_RECOGNIZER_REGION_CNN"});
+                     "GESTURE_RECOGNIZER_DETECTOR"});
+  }
+  {
+    v1::OpenSession o;
+    o.mutable_pipelines()->mutable_gestures()->add_hand_colours("glove-red");
+    cases.push_back({"unknown hand colour", o,
+                     absl::StatusCode::kInvalidArgument,
+                     "pipelines.gestures.hand_colours: unknown hand colour "
+                     "preset \"glove-red\""});
+  }
+  {
+    v1::OpenSession o;
+    o.mutable_pipelines()->mutable_gestures()->set_min_confidence(1.5f);
+    cases.push_back({"confidence out of range", o,
+                     absl::StatusCode::kInvalidArgument,
+                     "pipelines.gestures.min_confidence"});
   }
   {
     v1::OpenSession o;
@@ -785,6 +800,57 @@ TEST_F(ServerTest, DefaultSessionDetectsAndTracksASyntheticDiver) {
   EXPECT_EQ(track_ids.size(), 1u) << "one diver, one track";
 }
 
+// gestures.md's six test instructions, signed one after another by a diver
+// 2 m away in the pool, streamed as JPEG through the default session (the
+// region-selection pipeline feeding the decoder): exactly those six come out.
+TEST_F(ServerTest, SignedVideoOfTheSixInstructionsYieldsExactlyThem) {
+  sim::Scenario scenario;
+  scenario.set_preset("pool");
+  scenario.set_seed(11);
+  scenario.set_fps(10);
+  scenario.mutable_camera()->mutable_position()->set_z(-1.5f);
+  sim::Signer* signer = scenario.add_signer();
+  signer->set_distance_m(2.0f);
+  signer->set_instruction(
+      "STOP HOVER 5 GO CONTD SNAP 2 GO CONTD PARAM 3 DECREASE GO STOP EXEC 1 "
+      "GO STOP EXEC 2 AND SNAP GO STOP SNAP 5 AND FOLLOW GO");
+  signer->set_hold_frames(14);
+  signer->set_transition_frames(4);
+  signer->set_lead_in_frames(5);
+  scenario.set_frames(5 + 28 * 18 + 10);
+  auto simulation = sim::Simulation::Create(scenario);
+  ASSERT_TRUE(simulation.ok()) << simulation.status();
+  sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
+
+  v1::OpenSession open;
+  open.set_session_id("signer-six");
+  auto stream = SessionStream::Open(*stub_, open, absl::Seconds(120));
+  ASSERT_TRUE(stream.ok()) << stream.status();
+  EXPECT_EQ((*stream)->opened().session().pipelines().gesture_recognizer(),
+            v1::GESTURE_RECOGNIZER_REGION_CNN);
+  std::vector<std::string> instructions;
+  int frames_with_two_hands = 0;
+  for (int f = 0; f < simulation->frames(); ++f) {
+    const cv::Mat image = renderer.Render(simulation->At(f), f, nullptr);
+    auto r = (*stream)->Send(JpegFrame(image, f));
+    ASSERT_TRUE(r.ok()) << r.status();
+    ASSERT_EQ(r->status().code(), 0) << r->status().message();
+    if (r->hands_size() == 2) {
+      ++frames_with_two_hands;
+      EXPECT_NE(r->hands(0).side(), r->hands(1).side());
+      EXPECT_EQ(r->hands(0).source(), v1::DETECTION_SOURCE_REGION_CNN);
+      EXPECT_TRUE(r->has_observed_token());
+    }
+    if (r->has_instruction()) instructions.push_back(r->instruction().text());
+  }
+  EXPECT_GE(frames_with_two_hands, simulation->frames() / 2);
+  EXPECT_THAT(
+      instructions,
+      ElementsAre("STOP HOVER 50s GO", "CONTD SNAP 20s GO",
+                  "CONTD PARAM 3 DECREASE GO", "STOP EXEC 1 GO",
+                  "STOP EXEC 2 AND SNAP GO", "STOP SNAP 50s AND FOLLOW GO"));
+}
+
 TEST_F(ServerTest, AnalyzeImageFindsTheDiverInOneFrame) {
   auto simulation = sim::Simulation::Create(PoolSwimmer(1));
   ASSERT_TRUE(simulation.ok()) << simulation.status();
@@ -804,6 +870,8 @@ TEST_F(ServerTest, AnalyzeImageFindsTheDiverInOneFrame) {
   EXPECT_EQ(d.track_id(), 0u) << "one image is not tracked";
   EXPECT_GE(Iou(ToRect(d.box()), cv::Rect2f(truth.divers[0].box)), 0.5f);
   EXPECT_GT(resp.timings().diver_detection().nanos(), 0);
+  // The default gesture pipeline ran too (a swimmer shows no hands).
+  EXPECT_GT(resp.timings().gesture_recognition().nanos(), 0);
 }
 
 TEST_F(ServerTest, MdpmSessionGetsDiverBoxesOfASyntheticSwimmer) {
