@@ -24,7 +24,7 @@ configure_file(builtin_contour_bank.cc.in ${CMAKE_CURRENT_BINARY_DIR}/builtin_co
 
 add_library(diverlink_perception STATIC
   image_decoder.cc mdpm.cc mdpm_detector.cc box_tracker.cc detector_outputs.cc onnx_detector.cc onnx_network.cc onnx_classifier.cc
-  gesture_recognizer.cc hand_regions.cc region_gesture_recognizer.cc
+  gesture_recognizer.cc hand_regions.cc region_gesture_recognizer.cc detector_gesture_recognizer.cc
   ${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc ${CMAKE_CURRENT_BINARY_DIR}/builtin_contour_bank.cc)
 target_include_directories(diverlink_perception PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_perception PUBLIC diverlink_detector_model_proto diverlink_fsm ${OpenCV_LIBS} Eigen3::Eigen absl::status absl::statusor absl::strings absl::time

@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
+#include <string>
 
 #include "absl/strings/str_cat.h"
 
@@ -57,17 +59,17 @@ float Iou(const cv::Rect2f& a, const cv::Rect2f& b) {
   return uni > 0 ? inter / uni : 0.0f;
 }
 
-std::vector<Detection> SuppressOverlaps(std::vector<Detection> detections,
-                                        float nms_iou) {
+std::vector<ClassDetection> SuppressOverlaps(
+    std::vector<ClassDetection> detections, float nms_iou) {
   std::sort(detections.begin(), detections.end(),
-            [](const Detection& a, const Detection& b) {
+            [](const ClassDetection& a, const ClassDetection& b) {
               return a.confidence > b.confidence;
             });
-  std::vector<Detection> kept;
-  for (const Detection& d : detections) {
+  std::vector<ClassDetection> kept;
+  for (const ClassDetection& d : detections) {
     const bool overlaps =
-        std::any_of(kept.begin(), kept.end(), [&](const Detection& k) {
-          return k.object_class == d.object_class &&
+        std::any_of(kept.begin(), kept.end(), [&](const ClassDetection& k) {
+          return k.class_index == d.class_index &&
                  (nms_iou <= 0 || Iou(k.box, d.box) > nms_iou);
         });
     if (!overlaps) kept.push_back(d);
@@ -75,12 +77,12 @@ std::vector<Detection> SuppressOverlaps(std::vector<Detection> detections,
   return kept;
 }
 
-absl::StatusOr<std::vector<Detection>> DecodeClassifyRegress(
+absl::StatusOr<std::vector<ClassDetection>> DecodeClassifyRegress(
     const std::vector<cv::Mat>& outputs, const OutputDecoding& decoding) {
   if (absl::Status s = CheckOutputCount(outputs, 2, "CLASSIFY_REGRESS");
       !s.ok())
     return s;
-  const int n = static_cast<int>(decoding.classes.size());
+  const int n = static_cast<int>(decoding.reported.size());
   if (outputs[0].total() != static_cast<size_t>(n) ||
       outputs[1].total() != static_cast<size_t>(4 * n)) {
     return absl::InvalidArgumentError(
@@ -97,26 +99,26 @@ absl::StatusOr<std::vector<Detection>> DecodeClassifyRegress(
   const int best =
       static_cast<int>(std::max_element(logits, logits + n) - logits);
   const float confidence = 1.0f / sum;  // exp(top - top) / sum.
-  std::vector<Detection> found;
-  if (!decoding.classes[best] || confidence < decoding.score_threshold)
+  std::vector<ClassDetection> found;
+  if (!decoding.reported[best] || confidence < decoding.score_threshold)
     return found;
   const float* b = boxes + 4 * best;
   const float w = static_cast<float>(decoding.input.width);
   const float h = static_cast<float>(decoding.input.height);
   if (std::optional<cv::Rect2f> box =
           ToImage(b[0] * w, b[1] * h, b[2] * w, b[3] * h, decoding)) {
-    found.push_back({*box, *decoding.classes[best], confidence});
+    found.push_back({*box, best, confidence});
   }
   return found;
 }
 
-absl::StatusOr<std::vector<Detection>> DecodeCenterGrid(
+absl::StatusOr<std::vector<ClassDetection>> DecodeCenterGrid(
     const std::vector<cv::Mat>& outputs, const OutputDecoding& decoding) {
   if (absl::Status s = CheckOutputCount(outputs, 2, "CENTER_GRID"); !s.ok())
     return s;
   const cv::Mat& centres = outputs[0];
   const cv::Mat& boxes = outputs[1];
-  const int n = static_cast<int>(decoding.classes.size());
+  const int n = static_cast<int>(decoding.reported.size());
   if (centres.dims != 4 || boxes.dims != 4 || centres.size[0] != 1 ||
       centres.size[1] != n || boxes.size[1] != 4 ||
       boxes.size[2] != centres.size[2] || boxes.size[3] != centres.size[3]) {
@@ -135,9 +137,9 @@ absl::StatusOr<std::vector<Detection>> DecodeCenterGrid(
                                          : std::log(t / (1 - t));
   const float* box = boxes.ptr<float>();
   const int plane = gh * gw;
-  std::vector<Detection> found;
+  std::vector<ClassDetection> found;
   for (int k = 0; k < n; ++k) {
-    if (!decoding.classes[k]) continue;
+    if (!decoding.reported[k]) continue;
     const float* c = centres.ptr<float>() + k * plane;
     for (int row = 0; row < gh; ++row) {
       for (int col = 0; col < gw; ++col) {
@@ -162,7 +164,7 @@ absl::StatusOr<std::vector<Detection>> DecodeCenterGrid(
         const float h = std::exp(std::min(box[3 * plane + i], 20.0f));
         if (std::optional<cv::Rect2f> r = ToImage(
                 cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2, decoding)) {
-          found.push_back({*r, *decoding.classes[k], Sigmoid(v)});
+          found.push_back({*r, k, Sigmoid(v)});
         }
       }
     }
@@ -170,12 +172,12 @@ absl::StatusOr<std::vector<Detection>> DecodeCenterGrid(
   return SuppressOverlaps(std::move(found), decoding.nms_iou);
 }
 
-absl::StatusOr<std::vector<Detection>> DecodeSsd(
+absl::StatusOr<std::vector<ClassDetection>> DecodeSsd(
     const std::vector<cv::Mat>& outputs, const OutputDecoding& decoding) {
   if (absl::Status s = CheckOutputCount(outputs, 2, "SSD"); !s.ok()) return s;
   const cv::Mat& boxes = outputs[0];
   const cv::Mat& scores = outputs[1];
-  const int n = static_cast<int>(decoding.classes.size());
+  const int n = static_cast<int>(decoding.reported.size());
   if (boxes.dims != 3 || scores.dims != 3 || boxes.size[2] != 4 ||
       scores.size[2] != n || boxes.size[1] != scores.size[1]) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -184,45 +186,63 @@ absl::StatusOr<std::vector<Detection>> DecodeSsd(
   }
   const float w = static_cast<float>(decoding.input.width);
   const float h = static_cast<float>(decoding.input.height);
-  std::vector<Detection> found;
+  std::vector<ClassDetection> found;
   for (int i = 0; i < boxes.size[1]; ++i) {
     const float* b = boxes.ptr<float>() + 4 * i;
     const float* p = scores.ptr<float>() + n * i;
     for (int k = 0; k < n; ++k) {
-      if (!decoding.classes[k] || p[k] < decoding.score_threshold) continue;
+      if (!decoding.reported[k] || p[k] < decoding.score_threshold) continue;
       if (std::optional<cv::Rect2f> r =
               ToImage(b[0] * w, b[1] * h, b[2] * w, b[3] * h, decoding)) {
-        found.push_back({*r, *decoding.classes[k], p[k]});
+        found.push_back({*r, k, p[k]});
       }
     }
   }
   return SuppressOverlaps(std::move(found), decoding.nms_iou);
 }
 
-absl::StatusOr<std::vector<Detection>> DecodeYolo(
+absl::StatusOr<std::vector<ClassDetection>> DecodeYolo(
     const std::vector<cv::Mat>& outputs, const OutputDecoding& decoding) {
   if (absl::Status s = CheckOutputCount(outputs, 1, "YOLO"); !s.ok()) return s;
   const cv::Mat& rows = outputs[0];
-  const int n = static_cast<int>(decoding.classes.size());
+  const int n = static_cast<int>(decoding.reported.size());
   if (rows.dims != 3 || rows.size[2] != 5 + n) {
     return absl::InvalidArgumentError(
         absl::StrCat("YOLO with ", n, " classes wants output [1, N, ", 5 + n,
                      "], the network gave ", ShapeOf(rows)));
   }
-  std::vector<Detection> found;
+  std::vector<ClassDetection> found;
   for (int i = 0; i < rows.size[1]; ++i) {
     const float* r = rows.ptr<float>() + (5 + n) * i;
     const float* p = r + 5;
     const int k = static_cast<int>(std::max_element(p, p + n) - p);
     const float score = r[4] * p[k];
-    if (!decoding.classes[k] || score < decoding.score_threshold) continue;
+    if (!decoding.reported[k] || score < decoding.score_threshold) continue;
     if (std::optional<cv::Rect2f> box =
             ToImage(r[0] - r[2] / 2, r[1] - r[3] / 2, r[0] + r[2] / 2,
                     r[1] + r[3] / 2, decoding)) {
-      found.push_back({*box, *decoding.classes[k], score});
+      found.push_back({*box, k, score});
     }
   }
   return SuppressOverlaps(std::move(found), decoding.nms_iou);
+}
+
+absl::StatusOr<std::vector<ClassDetection>> DecodeOutputs(
+    OutputLayout layout, const std::vector<cv::Mat>& outputs,
+    const OutputDecoding& decoding) {
+  switch (layout) {
+    case OUTPUT_LAYOUT_CLASSIFY_REGRESS:
+      return DecodeClassifyRegress(outputs, decoding);
+    case OUTPUT_LAYOUT_CENTER_GRID:
+      return DecodeCenterGrid(outputs, decoding);
+    case OUTPUT_LAYOUT_SSD:
+      return DecodeSsd(outputs, decoding);
+    case OUTPUT_LAYOUT_YOLO:
+      return DecodeYolo(outputs, decoding);
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrCat(OutputLayout_Name(layout), " is not a detector layout"));
+  }
 }
 
 }  // namespace diverlink::perception

@@ -53,6 +53,10 @@ struct HandCandidate {
   float confidence = 0;
 };
 
+// The default `min_same_class_gap` of AssignSides: gestures.md's 50 px at
+// the authors' 800 px wide frames.
+inline constexpr float kMinSameClassGap = 50.0f / 800.0f;
+
 // Picks the diver's two hands among `candidates` (any order) and names their
 // sides, as gestures.md says: the most confident candidate is one hand; the
 // other is the most confident remaining candidate that is either of another

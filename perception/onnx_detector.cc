@@ -55,10 +55,6 @@ absl::Status ValidateDetectorModel(const DetectorModel& m) {
       !OutputLayout_IsValid(m.layout()))
     return bad("layout", "missing or unknown");
   const bool classifier = m.layout() == OUTPUT_LAYOUT_CLASSIFIER;
-  if (!classifier &&
-      std::none_of(m.class_names().begin(), m.class_names().end(),
-                   [](const std::string& n) { return ClassOf(n); }))
-    return bad("class_names", "none is \"diver\" or \"robot\"");
   if (classifier && !(m.crop_scale() > 0 && std::isfinite(m.crop_scale())))
     return bad("crop_scale", "a classifier needs a positive crop_scale, not ",
                m.crop_scale());
@@ -143,60 +139,89 @@ absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> MakeDetectorModel(
   return model;
 }
 
-absl::StatusOr<std::unique_ptr<OnnxDetector>> OnnxDetector::Create(
-    std::shared_ptr<const LoadedDetectorModel> model) {
+absl::StatusOr<OnnxBoxDetector> OnnxBoxDetector::Create(
+    std::shared_ptr<const LoadedDetectorModel> model,
+    std::vector<bool> reported) {
   if (model->description.layout() == OUTPUT_LAYOUT_CLASSIFIER) {
     return absl::InvalidArgumentError(absl::StrCat(
         model->source,
         ": is a crop classifier (OUTPUT_LAYOUT_CLASSIFIER), not a detector; "
         "run it with OnnxClassifier"));
   }
+  if (reported.size() !=
+      static_cast<size_t>(model->description.class_names_size())) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        model->source, ": ", reported.size(), " classes to report for ",
+        model->description.class_names_size(), " class_names"));
+  }
   absl::StatusOr<OnnxNetwork> network = OnnxNetwork::Create(std::move(model));
   if (!network.ok()) return network.status();
-  return std::unique_ptr<OnnxDetector>(new OnnxDetector(*std::move(network)));
+  return OnnxBoxDetector(*std::move(network), std::move(reported));
 }
 
-OnnxDetector::OnnxDetector(OnnxNetwork network) : network_(std::move(network)) {
+OnnxBoxDetector::OnnxBoxDetector(OnnxNetwork network,
+                                 std::vector<bool> reported)
+    : network_(std::move(network)) {
   const DetectorModel& d = network_.model().description;
   decoding_.input = cv::Size(d.input_width(), d.input_height());
-  for (const std::string& name : d.class_names())
-    decoding_.classes.push_back(ClassOf(name));
+  decoding_.reported = std::move(reported);
   decoding_.score_threshold = d.score_threshold();
   decoding_.nms_iou = d.nms_iou();
 }
 
-absl::StatusOr<std::vector<cv::Mat>> OnnxDetector::Forward(const cv::Mat& bgr) {
+absl::StatusOr<std::vector<cv::Mat>> OnnxBoxDetector::Forward(
+    const cv::Mat& bgr) {
   if (absl::Status s = network_.Forward(bgr); !s.ok()) return s;
   return network_.outputs();
 }
 
-absl::StatusOr<std::vector<Detection>> OnnxDetector::Detect(
-    const cv::Mat& bgr, absl::Time /*time*/) {
+absl::StatusOr<std::vector<ClassDetection>> OnnxBoxDetector::Detect(
+    const cv::Mat& bgr) {
   if (absl::Status s = network_.Forward(bgr); !s.ok()) return s;
-  const std::vector<cv::Mat>& outputs = network_.outputs();
   decoding_.image = bgr.size();
-  absl::StatusOr<std::vector<Detection>> found;
-  switch (model().description.layout()) {
-    case OUTPUT_LAYOUT_CLASSIFY_REGRESS:
-      found = DecodeClassifyRegress(outputs, decoding_);
-      break;
-    case OUTPUT_LAYOUT_CENTER_GRID:
-      found = DecodeCenterGrid(outputs, decoding_);
-      break;
-    case OUTPUT_LAYOUT_SSD:
-      found = DecodeSsd(outputs, decoding_);
-      break;
-    case OUTPUT_LAYOUT_YOLO:
-      found = DecodeYolo(outputs, decoding_);
-      break;
-    default:
-      return absl::InternalError("unchecked layout");
-  }
+  absl::StatusOr<std::vector<ClassDetection>> found = DecodeOutputs(
+      model().description.layout(), network_.outputs(), decoding_);
   if (!found.ok()) {
     return absl::InvalidArgumentError(
         absl::StrCat(model().source, ": ", found.status().message()));
   }
   return found;
+}
+
+absl::StatusOr<std::unique_ptr<OnnxDetector>> OnnxDetector::Create(
+    std::shared_ptr<const LoadedDetectorModel> model) {
+  std::vector<std::optional<ObjectClass>> classes;
+  std::vector<bool> reported;
+  for (const std::string& name : model->description.class_names()) {
+    classes.push_back(ClassOf(name));
+    reported.push_back(classes.back().has_value());
+  }
+  if (model->description.layout() != OUTPUT_LAYOUT_CLASSIFIER &&
+      std::find(reported.begin(), reported.end(), true) == reported.end()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        model->source, ": class_names: none is \"diver\" or \"robot\""));
+  }
+  absl::StatusOr<OnnxBoxDetector> boxes =
+      OnnxBoxDetector::Create(std::move(model), std::move(reported));
+  if (!boxes.ok()) return boxes.status();
+  return std::unique_ptr<OnnxDetector>(
+      new OnnxDetector(*std::move(boxes), std::move(classes)));
+}
+
+OnnxDetector::OnnxDetector(OnnxBoxDetector boxes,
+                           std::vector<std::optional<ObjectClass>> classes)
+    : boxes_(std::move(boxes)), classes_(std::move(classes)) {}
+
+absl::StatusOr<std::vector<Detection>> OnnxDetector::Detect(
+    const cv::Mat& bgr, absl::Time /*time*/) {
+  absl::StatusOr<std::vector<ClassDetection>> found = boxes_.Detect(bgr);
+  if (!found.ok()) return found.status();
+  std::vector<Detection> detections;
+  detections.reserve(found->size());
+  for (const ClassDetection& d : *found) {
+    detections.push_back({d.box, *classes_[d.class_index], d.confidence});
+  }
+  return detections;
 }
 
 }  // namespace diverlink::perception

@@ -6,9 +6,10 @@
 // and a lab's own SSD- or YOLO-style model alike.
 //
 // A DetectorModel is loaded and checked once and shared (immutable); each
-// OnnxDetector owns its own cv::dnn::Net built from the model's bytes
-// (onnx_network.h), because a Net is not safe to run from two threads. The
-// detector is stateless across frames. Crop classifiers
+// OnnxBoxDetector (and the OnnxDetector of divers and robots over one)
+// owns its own cv::dnn::Net built from the model's bytes (onnx_network.h),
+// because a Net is not safe to run from two threads. The detectors are
+// stateless across frames. Crop classifiers
 // (OUTPUT_LAYOUT_CLASSIFIER) load the same way and run in OnnxClassifier
 // (onnx_classifier.h).
 
@@ -16,6 +17,7 @@
 #define DIVERLINK_PERCEPTION_ONNX_DETECTOR_H_
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -43,17 +45,24 @@ absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> MakeDetectorModel(
 // INVALID_ARGUMENT naming the first bad field of a description.
 absl::Status ValidateDetectorModel(const DetectorModel& model);
 
-class OnnxDetector : public DiverDetector {
+// Any detector network's boxes by class index: the frame fed as the
+// description says, the outputs decoded by its layout (detector_outputs.h),
+// thresholded and suppressed per class. What the classes are is the
+// caller's: OnnxDetector reports divers and robots, DetectorGestureRecognizer
+// (detector_gesture_recognizer.h) hands. Not thread-safe.
+class OnnxBoxDetector {
  public:
-  // INVALID_ARGUMENT when the network cannot be built or the model is a
-  // crop classifier (OUTPUT_LAYOUT_CLASSIFIER: use OnnxClassifier).
-  static absl::StatusOr<std::unique_ptr<OnnxDetector>> Create(
-      std::shared_ptr<const LoadedDetectorModel> model);
+  // `reported` has one entry per class name: whether boxes of that class
+  // are returned (the others, e.g. "background", are read and ignored).
+  // INVALID_ARGUMENT, naming the model's source, when `reported` has the
+  // wrong size, the model is a crop classifier (OUTPUT_LAYOUT_CLASSIFIER:
+  // use OnnxClassifier) or the network cannot be built.
+  static absl::StatusOr<OnnxBoxDetector> Create(
+      std::shared_ptr<const LoadedDetectorModel> model,
+      std::vector<bool> reported);
 
-  absl::StatusOr<std::vector<Detection>> Detect(const cv::Mat& bgr,
-                                                absl::Time time) override;
-  void Reset() override {}
-  bool needs_sequence() const override { return false; }
+  // The reported classes' boxes in one BGR8 frame, most confident first.
+  absl::StatusOr<std::vector<ClassDetection>> Detect(const cv::Mat& bgr);
 
   // The raw output tensors for `bgr` (for the equivalence test with the
   // training framework and for tools).
@@ -62,10 +71,41 @@ class OnnxDetector : public DiverDetector {
   const LoadedDetectorModel& model() const { return network_.model(); }
 
  private:
-  explicit OnnxDetector(OnnxNetwork network);
+  OnnxBoxDetector(OnnxNetwork network, std::vector<bool> reported);
 
   OnnxNetwork network_;
   OutputDecoding decoding_;
+};
+
+// The diver detector over an OnnxBoxDetector: the classes named "diver"
+// and "robot" are reported, every other class is ignored.
+class OnnxDetector : public DiverDetector {
+ public:
+  // INVALID_ARGUMENT when no class is named "diver" or "robot", the network
+  // cannot be built or the model is a crop classifier (OUTPUT_LAYOUT_
+  // CLASSIFIER: use OnnxClassifier); messages name the model's source.
+  static absl::StatusOr<std::unique_ptr<OnnxDetector>> Create(
+      std::shared_ptr<const LoadedDetectorModel> model);
+
+  absl::StatusOr<std::vector<Detection>> Detect(const cv::Mat& bgr,
+                                                absl::Time time) override;
+  void Reset() override {}
+  bool needs_sequence() const override { return false; }
+
+  // The raw output tensors for `bgr` (OnnxBoxDetector::Forward).
+  absl::StatusOr<std::vector<cv::Mat>> Forward(const cv::Mat& bgr) {
+    return boxes_.Forward(bgr);
+  }
+
+  const LoadedDetectorModel& model() const { return boxes_.model(); }
+
+ private:
+  OnnxDetector(OnnxBoxDetector boxes,
+               std::vector<std::optional<ObjectClass>> classes);
+
+  OnnxBoxDetector boxes_;
+  // What each class index reports (nullopt: not a diver or robot).
+  std::vector<std::optional<ObjectClass>> classes_;
 };
 
 }  // namespace diverlink::perception

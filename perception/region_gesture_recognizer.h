@@ -26,7 +26,7 @@ struct RegionGestureOptions {
   float min_confidence = 0.5f;
   // Two hands of one class must have centres this share of the image width
   // apart (gestures.md: the authors' 50 px at their 800 px wide frames).
-  float min_same_class_gap = 50.0f / 800.0f;
+  float min_same_class_gap = kMinSameClassGap;
 };
 
 class RegionGestureRecognizer : public GestureRecognizer {

@@ -86,6 +86,12 @@ absl::StatusOr<SessionDefaults> LoadSessionDefaults(
         model.status().code(),
         absl::StrCat("setting diver_model: ", model.status().message()));
   }
+  // Checked here, once, so that a model that is not a diver detector stops
+  // the server rather than every session.
+  if (auto probe = perception::OnnxDetector::Create(*model); !probe.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("setting diver_model: ", probe.status().message()));
+  }
   d.diver_model = *std::move(model);
   auto gesture_model =
       options.gesture_model.empty()

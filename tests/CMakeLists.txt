@@ -72,3 +72,7 @@ diverlink_test(onnx_detector_test onnx_detector_test.cc diverlink_perception REQ
 
 # Hand-region selection and the side rule of the gesture pipeline.
 diverlink_test(hand_regions_test hand_regions_test.cc diverlink_perception diverlink_sim)
+
+# Pipeline B: a gesture detector through the ONNX adapter (the SSD layout
+# example of the same smoke run, its classes renamed to gestures).
+diverlink_test(detector_gesture_recognizer_test detector_gesture_recognizer_test.cc diverlink_perception REQUIRES_FIXTURE training_exports)

@@ -191,14 +191,18 @@ class DescriptionTest : public ::testing::Test {
   }
   void TearDown() override { std::filesystem::remove_all(dir_); }
 
-  absl::Status Load(const std::string& from, const std::string& to) {
+  absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> LoadModel(
+      const std::string& from, const std::string& to) {
     std::string text = shipped_;
     const size_t at = text.find(from);
     EXPECT_NE(at, std::string::npos) << from;
     if (at != std::string::npos) text.replace(at, from.size(), to);
     const std::string path = (dir_ / "model.textproto").string();
     std::ofstream(path) << text;
-    return LoadDetectorModel(path).status();
+    return LoadDetectorModel(path);
+  }
+  absl::Status Load(const std::string& from, const std::string& to) {
+    return LoadModel(from, to).status();
   }
 
   std::filesystem::path dir_;
@@ -219,9 +223,6 @@ TEST_F(DescriptionTest, BadFieldsAreNamed) {
            Case{"mean: 0\n", "", "mean: needs 3 values, has 2"},
            Case{"scale: 0.00392156863\n", "scale: -1\n",
                 "scale: values must be positive"},
-           Case{"class_names: \"diver\"\nclass_names: \"robot\"",
-                "class_names: \"fish\"\nclass_names: \"coral\"",
-                "none is \"diver\" or \"robot\""},
            Case{"layout: OUTPUT_LAYOUT_CENTER_GRID", "", "layout: missing"},
            Case{"output_names: \"boxes\"", "output_names: \"nope\"",
                 "the network has no output \"nope\""},
@@ -234,6 +235,29 @@ TEST_F(DescriptionTest, BadFieldsAreNamed) {
     EXPECT_THAT(s.message(), HasSubstr(c.message)) << c.from;
     EXPECT_THAT(s.message(), HasSubstr("model.textproto")) << c.from;
   }
+}
+
+// Class names are the detector's business: any detector model loads, and
+// the diver detector refuses one with neither "diver" nor "robot".
+TEST_F(DescriptionTest, DiverDetectorNeedsADiverOrRobotClass) {
+  auto model = LoadModel("class_names: \"diver\"\nclass_names: \"robot\"",
+                         "class_names: \"fish\"\nclass_names: \"coral\"");
+  ASSERT_TRUE(model.ok()) << model.status();
+  auto detector = OnnxDetector::Create(*model);
+  EXPECT_EQ(detector.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(detector.status().message(),
+              HasSubstr("class_names: none is \"diver\" or \"robot\""));
+  EXPECT_THAT(detector.status().message(), HasSubstr("model.textproto"));
+
+  // Its boxes by class index are still there for another detector.
+  auto boxes = OnnxBoxDetector::Create(*model, {true, false});
+  ASSERT_TRUE(boxes.ok()) << boxes.status();
+  const cv::Mat frame(480, 640, CV_8UC3, cv::Scalar(90, 60, 20));
+  auto found = boxes->Detect(frame);
+  ASSERT_TRUE(found.ok()) << found.status();
+  for (const ClassDetection& d : *found) EXPECT_EQ(d.class_index, 0);
+  EXPECT_EQ(OnnxBoxDetector::Create(*model, {true}).status().code(),
+            absl::StatusCode::kInvalidArgument);
 }
 
 TEST_F(DescriptionTest, MissingOrBrokenNetworkIsNamed) {
@@ -250,11 +274,11 @@ TEST_F(DescriptionTest, MissingOrBrokenNetworkIsNamed) {
 
 // --- Output layouts on hand-made tensors. -----------------------------------
 
-OutputDecoding Decoding(std::vector<std::optional<ObjectClass>> classes) {
+OutputDecoding Decoding(std::vector<bool> reported) {
   OutputDecoding d;
   d.input = cv::Size(100, 50);
   d.image = cv::Size(200, 100);  // Boxes scale by 2.
-  d.classes = std::move(classes);
+  d.reported = std::move(reported);
   d.score_threshold = 0.5f;
   d.nms_iou = 0.5f;
   return d;
@@ -268,14 +292,13 @@ cv::Mat Blob(std::vector<int> shape, std::vector<float> values) {
 }
 
 TEST(DecodeTest, ClassifyRegressReportsTheBestNonBackgroundClass) {
-  const OutputDecoding d =
-      Decoding({ObjectClass::kDiver, ObjectClass::kRobot, std::nullopt});
+  const OutputDecoding d = Decoding({true, true, false});
   const cv::Mat boxes =
       Blob({1, 12}, {0.1f, 0.2f, 0.5f, 0.6f, 0, 0, 1, 1, 0, 0, 1, 1});
   auto found = DecodeClassifyRegress({Blob({1, 3}, {3, 0, 0}), boxes}, d);
   ASSERT_TRUE(found.ok()) << found.status();
   ASSERT_EQ(found->size(), 1u);
-  EXPECT_EQ((*found)[0].object_class, ObjectClass::kDiver);
+  EXPECT_EQ((*found)[0].class_index, 0);
   EXPECT_NEAR((*found)[0].box.x, 20, 1e-4);  // 0.1 x 100 input px x 2.
   EXPECT_NEAR((*found)[0].box.height, 40, 1e-4);
   EXPECT_NEAR((*found)[0].confidence, std::exp(3.0) / (std::exp(3.0) + 2),
@@ -292,7 +315,7 @@ TEST(DecodeTest, ClassifyRegressReportsTheBestNonBackgroundClass) {
 }
 
 TEST(DecodeTest, CenterGridFindsPeaksAndTheirBoxes) {
-  const OutputDecoding d = Decoding({ObjectClass::kDiver, ObjectClass::kRobot});
+  const OutputDecoding d = Decoding({true, true});
   // A 2x4 grid over the 100x50 input: 25 px cells.
   std::vector<float> centres(2 * 8, -10.0f);
   centres[1 * 4 + 2] = 2.0f;              // Diver peak at row 1, col 2.
@@ -305,14 +328,14 @@ TEST(DecodeTest, CenterGridFindsPeaksAndTheirBoxes) {
       {Blob({1, 2, 2, 4}, centres), Blob({1, 4, 2, 4}, boxes)}, d);
   ASSERT_TRUE(found.ok()) << found.status();
   ASSERT_EQ(found->size(), 2u);
-  const Detection& diver = (*found)[0];
-  EXPECT_EQ(diver.object_class, ObjectClass::kDiver);
+  const ClassDetection& diver = (*found)[0];
+  EXPECT_EQ(diver.class_index, 0);
   // Centre (2.5 x 25, 1.5 x 25) = (62.5, 37.5) input px, 20 x 10 -> x2.
   EXPECT_NEAR(diver.box.x, (62.5 - 10) * 2, 1e-3);
   EXPECT_NEAR(diver.box.y, (37.5 - 5) * 2, 1e-3);
   EXPECT_NEAR(diver.box.width, 40, 1e-3);
   EXPECT_NEAR(diver.confidence, 1 / (1 + std::exp(-2.0)), 1e-5);
-  EXPECT_EQ((*found)[1].object_class, ObjectClass::kRobot);
+  EXPECT_EQ((*found)[1].class_index, 1);
   // A grid with the wrong class count is refused.
   EXPECT_THAT(
       DecodeCenterGrid({Blob({1, 3, 2, 4}, {}), Blob({1, 4, 2, 4}, {})}, d)
@@ -322,7 +345,7 @@ TEST(DecodeTest, CenterGridFindsPeaksAndTheirBoxes) {
 }
 
 TEST(DecodeTest, SsdAndYoloSuppressOverlapsPerClass) {
-  OutputDecoding d = Decoding({std::nullopt, ObjectClass::kDiver});
+  OutputDecoding d = Decoding({false, true});
   // Three SSD boxes: two overlapping divers and a separate one.
   const cv::Mat boxes = Blob({1, 3, 4}, {0.1f, 0.1f, 0.5f, 0.5f,   //
                                          0.12f, 0.1f, 0.5f, 0.5f,  //
@@ -347,7 +370,7 @@ TEST(DecodeTest, SsdAndYoloSuppressOverlapsPerClass) {
 }
 
 TEST(DecodeTest, BoxesAreClippedToTheImage) {
-  OutputDecoding d = Decoding({ObjectClass::kDiver});
+  OutputDecoding d = Decoding({true});
   d.nms_iou = 0;
   const cv::Mat rows = Blob({1, 1, 6}, {95, 45, 20, 20, 1, 1});
   auto yolo = DecodeYolo({rows}, d);
@@ -355,6 +378,52 @@ TEST(DecodeTest, BoxesAreClippedToTheImage) {
   ASSERT_EQ(yolo->size(), 1u);
   EXPECT_FLOAT_EQ((*yolo)[0].box.br().x, 200);
   EXPECT_FLOAT_EQ((*yolo)[0].box.br().y, 100);
+}
+
+// Many classes (e.g. ten gestures and a background): boxes keep their
+// class index, and only boxes of one index suppress each other.
+TEST(DecodeTest, ClassIndicesAreKeptAndSuppressedApart) {
+  std::vector<bool> reported(11, true);
+  reported[0] = false;  // Background.
+  const OutputDecoding d = Decoding(reported);
+  // SSD: three boxes on one spot, the best classes 3, 3 and 7, and a
+  // background box.
+  const cv::Mat boxes = Blob({1, 4, 4}, {0.1f, 0.1f, 0.3f, 0.5f,  //
+                                         0.1f, 0.1f, 0.3f, 0.5f,  //
+                                         0.1f, 0.1f, 0.3f, 0.5f,  //
+                                         0.5f, 0.5f, 0.9f, 0.9f});
+  std::vector<float> p(4 * 11, 0.0f);
+  p[0 * 11 + 3] = 0.9f;
+  p[1 * 11 + 3] = 0.8f;
+  p[2 * 11 + 7] = 0.6f;
+  p[3 * 11 + 0] = 0.99f;
+  auto found =
+      DecodeOutputs(OUTPUT_LAYOUT_SSD, {boxes, Blob({1, 4, 11}, p)}, d);
+  ASSERT_TRUE(found.ok()) << found.status();
+  ASSERT_EQ(found->size(), 2u);
+  EXPECT_EQ((*found)[0].class_index, 3);
+  EXPECT_FLOAT_EQ((*found)[0].confidence, 0.9f);
+  EXPECT_EQ((*found)[1].class_index, 7);
+
+  // The same through YOLO rows.
+  std::vector<float> rows(2 * 16, 0.0f);
+  for (int r = 0; r < 2; ++r) {
+    rows[r * 16 + 0] = 20;
+    rows[r * 16 + 1] = 15;
+    rows[r * 16 + 2] = 10;
+    rows[r * 16 + 3] = 10;
+    rows[r * 16 + 4] = 1;
+  }
+  rows[0 * 16 + 5 + 9] = 0.7f;
+  rows[1 * 16 + 5 + 0] = 0.9f;  // Background: ignored.
+  auto yolo = DecodeOutputs(OUTPUT_LAYOUT_YOLO, {Blob({1, 2, 16}, rows)}, d);
+  ASSERT_TRUE(yolo.ok()) << yolo.status();
+  ASSERT_EQ(yolo->size(), 1u);
+  EXPECT_EQ((*yolo)[0].class_index, 9);
+
+  // A classifier's layout is not a detector's.
+  EXPECT_THAT(DecodeOutputs(OUTPUT_LAYOUT_CLASSIFIER, {}, d).status().message(),
+              HasSubstr("not a detector layout"));
 }
 
 }  // namespace

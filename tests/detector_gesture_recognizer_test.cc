@@ -1,0 +1,135 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// Pipeline B: a detector whose classes are gestures, through the generic
+// ONNX adapter. The model is training_test's SSD layout example (hand-set
+// weights: a white cell of an 8 x 6 grid is its class 1, a yellow one its
+// class 2) with its classes renamed to gestures, so the test checks the
+// path from network outputs to the diver's hands, not a trained model.
+
+#include "perception/detector_gesture_recognizer.h"
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "opencv2/imgproc.hpp"
+#include "perception/builtin_models.h"
+
+namespace diverlink::perception {
+namespace {
+
+using ::testing::HasSubstr;
+
+const std::string kSsdExample =
+    std::string(DIVERLINK_BINARY_DIR) + "/training-smoke/ssd";
+
+class DetectorGestureRecognizerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!std::filesystem::exists(kSsdExample + "/model.onnx"))
+      GTEST_SKIP() << "no layout example at " << kSsdExample;
+    dir_ = std::filesystem::path(::testing::TempDir()) /
+           ("gesture-detector-" + std::to_string(::getpid()));
+    std::filesystem::create_directories(dir_);
+    std::filesystem::copy_file(
+        kSsdExample + "/model.onnx", dir_ / "model.onnx",
+        std::filesystem::copy_options::overwrite_existing);
+    std::ifstream in(kSsdExample + "/model.textproto");
+    example_.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  void TearDown() override {
+    if (!dir_.empty()) std::filesystem::remove_all(dir_);
+  }
+
+  // The example with its classes "background", "diver", "robot" renamed.
+  absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> Load(
+      const std::string& class1, const std::string& class2) {
+    std::string text = example_;
+    for (const auto& [from, to] :
+         {std::pair<std::string, std::string>{"\"diver\"", class1},
+          {"\"robot\"", class2}}) {
+      const size_t at = text.find(from);
+      EXPECT_NE(at, std::string::npos);
+      text.replace(at, from.size(), "\"" + to + "\"");
+    }
+    const std::string path = (dir_ / "model.textproto").string();
+    std::ofstream(path) << text;
+    return LoadDetectorModel(path);
+  }
+
+  std::filesystem::path dir_;
+  std::string example_;
+};
+
+TEST_F(DetectorGestureRecognizerTest, FindsTwoHandsAndNamesTheirSides) {
+  auto model = Load("five", "ok");
+  ASSERT_TRUE(model.ok()) << model.status();
+  auto recognizer = DetectorGestureRecognizer::Create({}, *model);
+  ASSERT_TRUE(recognizer.ok()) << recognizer.status();
+
+  cv::Mat frame(480, 640, CV_8UC3, cv::Scalar(20, 20, 20));
+  auto hands = (*recognizer)->Recognize(frame, absl::Now());
+  ASSERT_TRUE(hands.ok()) << hands.status();
+  EXPECT_TRUE(hands->empty());
+
+  // A "five" on the image's left (the diver's right hand) and an "ok" on
+  // its right (the diver's left), each cell-sized (see onnx_detector_test).
+  cv::rectangle(frame, cv::Rect(88, 168, 80, 80), cv::Scalar(255, 255, 255),
+                cv::FILLED);
+  cv::rectangle(frame, cv::Rect(488, 168, 80, 80), cv::Scalar(0, 230, 255),
+                cv::FILLED);
+  hands = (*recognizer)->Recognize(frame, absl::Now());
+  ASSERT_TRUE(hands.ok()) << hands.status();
+  ASSERT_EQ(hands->size(), 2u);
+  std::optional<fsm::GesturePair> token = TokenOf(*hands);
+  ASSERT_TRUE(token.has_value());
+  EXPECT_EQ(token->left, fsm::Gesture::kOk);
+  EXPECT_EQ(token->right, fsm::Gesture::kFive);
+  for (const HandDetection& h : *hands) {
+    EXPECT_GT(h.confidence, 0.8f);
+    EXPECT_NEAR(h.box.x, h.side == HandSide::kLeft ? 480 : 80, 1e-3);
+  }
+}
+
+TEST_F(DetectorGestureRecognizerTest, TwoHandsOfOneClassNeedTheGap) {
+  auto model = Load("five", "background");  // Only white cells count.
+  ASSERT_TRUE(model.ok()) << model.status();
+  auto recognizer = DetectorGestureRecognizer::Create({}, *model);
+  ASSERT_TRUE(recognizer.ok()) << recognizer.status();
+  cv::Mat frame(480, 640, CV_8UC3, cv::Scalar(20, 20, 20));
+  // Two white cells side by side: 80 px apart, above 50/800 x 640 = 40.
+  cv::rectangle(frame, cv::Rect(240, 160, 160, 80), cv::Scalar::all(255),
+                cv::FILLED);
+  auto hands = (*recognizer)->Recognize(frame, absl::Now());
+  ASSERT_TRUE(hands.ok()) << hands.status();
+  ASSERT_EQ(hands->size(), 2u);
+  // With a gap wider than the frame they are one hand.
+  DetectorGestureOptions wide;
+  wide.min_same_class_gap = 2;
+  recognizer = DetectorGestureRecognizer::Create(wide, *model);
+  ASSERT_TRUE(recognizer.ok()) << recognizer.status();
+  hands = (*recognizer)->Recognize(frame, absl::Now());
+  ASSERT_TRUE(hands.ok()) << hands.status();
+  EXPECT_EQ(hands->size(), 1u);
+}
+
+TEST_F(DetectorGestureRecognizerTest, RefusesModelsWithoutGesturesOrOfCrops) {
+  auto divers = Load("diver", "robot");
+  ASSERT_TRUE(divers.ok()) << divers.status();
+  auto refused = DetectorGestureRecognizer::Create({}, *divers);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(refused.status().message(), HasSubstr("none is a gesture"));
+  EXPECT_THAT(refused.status().message(), HasSubstr("model.textproto"));
+
+  auto classifier = LoadBuiltinDetectorModel(kDefaultGestureModel);
+  ASSERT_TRUE(classifier.ok()) << classifier.status();
+  refused = DetectorGestureRecognizer::Create({}, *classifier);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(refused.status().message(), HasSubstr("crop classifier"));
+  EXPECT_THAT(refused.status().message(), HasSubstr("builtin:gesture-cnn"));
+}
+
+}  // namespace
+}  // namespace diverlink::perception
