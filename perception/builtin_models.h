@@ -1,8 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 //
-// The detector models shipped in models/, compiled into the binary (the
-// description and the ONNX bytes) so that the server runs with no files
-// beside it. A deployment may still load another model from files.
+// The models shipped in models/, compiled into the binary (the description
+// and the ONNX bytes) so that the server runs with no files beside it. A
+// deployment may still load another model from files.
 
 #ifndef DIVERLINK_PERCEPTION_BUILTIN_MODELS_H_
 #define DIVERLINK_PERCEPTION_BUILTIN_MODELS_H_
@@ -19,6 +19,10 @@ namespace diverlink::perception {
 
 // The built-in diver detector: the compact model of models/diver-compact.
 inline constexpr absl::string_view kDefaultDiverModel = "diver-compact";
+
+// The built-in hand-gesture classifier (OnnxClassifier): the paper's 32x32
+// CNN of models/gesture-cnn, the ten gestures in gestures.md's order.
+inline constexpr absl::string_view kDefaultGestureModel = "gesture-cnn";
 
 // Names of the built-in models, sorted.
 std::vector<std::string> BuiltinModelNames();

@@ -69,6 +69,8 @@ add_test(NAME training_test
                  --export_dir=${PROJECT_BINARY_DIR}/training-smoke)
 set_tests_properties(training_test PROPERTIES TIMEOUT 300 FIXTURES_SETUP training_exports)
 diverlink_test(onnx_detector_test onnx_detector_test.cc diverlink_perception REQUIRES_FIXTURE training_exports)
+# The crop classifier (the gesture CNN), against the same smoke run.
+diverlink_test(onnx_classifier_test onnx_classifier_test.cc diverlink_perception REQUIRES_FIXTURE training_exports)
 
 # Hand-region selection and the side rule of the gesture pipeline.
 diverlink_test(hand_regions_test hand_regions_test.cc diverlink_perception diverlink_sim)
