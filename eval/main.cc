@@ -10,9 +10,10 @@
 //                  --split=val|test [--episodes=40] [--frames=10]
 //   diverlink-eval diver [--model=...] --real=../shared/data/real/pool-diver
 //   diverlink-eval gestures --split=val|test [--episodes=40] [--frames=60]
-//                  [--gesture_model=FILE] [--hand_colours=skin-air,...]
-//                  [--hold_frames=10]
-//   diverlink-eval gestures --real=../shared/data/real
+//                  [--pipeline=region|detector] [--hold_frames=10]
+//                  region:   [--gesture_model=FILE] [--hand_colours=...]
+//                  detector: [--gesture_detector=FILE]
+//   diverlink-eval gestures [--pipeline=...] --real=../shared/data/real
 //
 // See eval/README.md, docs/mdpm.md, docs/detectors.md and docs/gestures.md.
 
@@ -23,12 +24,14 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "eval/diver_eval.h"
 #include "eval/gesture_eval.h"
 #include "eval/mdpm_eval.h"
 #include "opencv2/core/utility.hpp"
 #include "perception/builtin_models.h"
+#include "perception/detector_gesture_recognizer.h"
 #include "perception/region_gesture_recognizer.h"
 #include "sim/dataset.h"
 
@@ -56,6 +59,13 @@ ABSL_FLAG(std::string, gesture_model, "",
           "empty: the built-in gesture-cnn.");
 ABSL_FLAG(std::string, hand_colours, "skin-air,skin-water",
           "gestures: hand colour presets of the region selector.");
+ABSL_FLAG(std::string, pipeline, "region",
+          "gestures: region (pipeline A: region selection + the gesture CNN) "
+          "or detector (pipeline B: an end-to-end gesture detector).");
+ABSL_FLAG(std::string, gesture_detector, "",
+          "gestures, --pipeline=detector: the detector's description "
+          "(detector_model.proto, gesture class names); empty: the built-in "
+          "gesture-detector, if this build has one.");
 ABSL_FLAG(int, hold_frames, 10,
           "gestures: the decoder's hold for the instruction videos.");
 
@@ -134,15 +144,44 @@ absl::StatusOr<diverlink::eval::RecognizerFactory> RegionRecognizers() {
   return diverlink::eval::RecognizerFactory(
       [options, model = *model, bank = *bank]()
           -> absl::StatusOr<std::unique_ptr<perception::GestureRecognizer>> {
-        auto r =
-            perception::RegionGestureRecognizer::Create(options, bank, model);
-        if (!r.ok()) return r.status();
-        return std::unique_ptr<perception::GestureRecognizer>(*std::move(r));
+        return perception::RegionGestureRecognizer::Create(options, bank,
+                                                           model);
+      });
+}
+
+absl::StatusOr<diverlink::eval::RecognizerFactory> DetectorRecognizers() {
+  namespace perception = diverlink::perception;
+  const std::string path = absl::GetFlag(FLAGS_gesture_detector);
+  auto model = path.empty() ? perception::LoadBuiltinDetectorModel(
+                                  perception::kBuiltinGestureDetector)
+                            : perception::LoadDetectorModel(path);
+  if (!model.ok()) {
+    return absl::Status(
+        model.status().code(),
+        absl::StrCat("--gesture_detector: ", model.status().message()));
+  }
+  const perception::DetectorGestureOptions options;
+  // Checked once here rather than by every video.
+  if (auto probe =
+          perception::DetectorGestureRecognizer::Create(options, *model);
+      !probe.ok()) {
+    return probe.status();
+  }
+  return diverlink::eval::RecognizerFactory(
+      [options, model = *model]()
+          -> absl::StatusOr<std::unique_ptr<perception::GestureRecognizer>> {
+        return perception::DetectorGestureRecognizer::Create(options, model);
       });
 }
 
 int Gestures() {
-  auto make = RegionRecognizers();
+  const std::string pipeline = absl::GetFlag(FLAGS_pipeline);
+  if (pipeline != "region" && pipeline != "detector") {
+    return Fail(absl::InvalidArgumentError(absl::StrCat(
+        "--pipeline: region or detector, not \"", pipeline, "\"")));
+  }
+  auto make =
+      pipeline == "region" ? RegionRecognizers() : DetectorRecognizers();
   if (!make.ok()) return Fail(make.status());
   if (const std::string real = absl::GetFlag(FLAGS_real); !real.empty()) {
     const absl::Status s =

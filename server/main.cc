@@ -55,6 +55,10 @@ ABSL_FLAG(int, perception_threads, 1,
 ABSL_FLAG(std::string, gesture_model, "",
           "Gesture CNN description (a crop classifier, detector_model.proto); "
           "empty: the built-in models/gesture-cnn.");
+ABSL_FLAG(std::string, gesture_detector, "",
+          "End-to-end gesture detector description (pipeline B, "
+          "detector_model.proto, gesture class names); empty: the built-in "
+          "one, if any.");
 ABSL_FLAG(std::vector<std::string>, hand_colours,
           std::vector<std::string>({"skin-air", "skin-water"}),
           "Hand colour presets of sessions that name none, comma-separated "
@@ -122,6 +126,7 @@ absl::StatusOr<ServerOptions> OptionsFromFlags() {
   OverrideIfGiven(FLAGS_perception_threads, options.perception_threads);
   OverrideIfGiven(FLAGS_gesture_model, options.gesture_model);
   OverrideIfGiven(FLAGS_hand_colours, options.hand_colours);
+  OverrideIfGiven(FLAGS_gesture_detector, options.gesture_detector);
   return options;
 }
 

@@ -17,6 +17,13 @@ absl::Duration FromProto(const google::protobuf::Duration& d) {
   return absl::Seconds(d.seconds()) + absl::Nanoseconds(d.nanos());
 }
 
+// A path from the config file, relative to the file's folder `dir`.
+std::string Resolve(const std::filesystem::path& dir, const std::string& path) {
+  std::filesystem::path file(path);
+  if (!file.empty() && file.is_relative()) file = dir / file;
+  return file.string();
+}
+
 }  // namespace
 
 absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
@@ -66,23 +73,19 @@ absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
   }
   if (config.has_shutdown_grace())
     options.shutdown_grace = FromProto(config.shutdown_grace());
-  if (config.has_diver_model()) {
-    std::filesystem::path file(config.diver_model());
-    if (!file.empty() && file.is_relative()) file = dir / file;
-    options.diver_model = file.string();
-  }
+  if (config.has_diver_model())
+    options.diver_model = Resolve(dir, config.diver_model());
   if (config.has_perception_threads()) {
     options.perception_threads = static_cast<int>(config.perception_threads());
   }
-  if (config.has_gesture_model()) {
-    std::filesystem::path file(config.gesture_model());
-    if (!file.empty() && file.is_relative()) file = dir / file;
-    options.gesture_model = file.string();
-  }
+  if (config.has_gesture_model())
+    options.gesture_model = Resolve(dir, config.gesture_model());
   if (config.hand_colours_size() > 0) {
     options.hand_colours.assign(config.hand_colours().begin(),
                                 config.hand_colours().end());
   }
+  if (config.has_gesture_detector())
+    options.gesture_detector = Resolve(dir, config.gesture_detector());
   if (absl::Status s = ValidateOptions(options); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
   }

@@ -42,6 +42,9 @@ struct ServerOptions {
   // A crop-classifier description; empty: the built-in gesture CNN.
   std::string gesture_model;
   std::vector<std::string> hand_colours = {"skin-air", "skin-water"};
+  // A gesture detector description (pipeline B); empty: the built-in one,
+  // if any.
+  std::string gesture_detector;
 };
 
 // Reads a config file over `options`: fields the file sets replace those in

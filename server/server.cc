@@ -18,6 +18,7 @@
 #include "grpcpp/server_builder.h"
 #include "opencv2/core/utility.hpp"
 #include "perception/builtin_models.h"
+#include "perception/detector_gesture_recognizer.h"
 #include "perception/region_gesture_recognizer.h"
 #include "server/log.h"
 
@@ -124,6 +125,33 @@ absl::StatusOr<SessionDefaults> LoadSessionDefaults(
   }
   d.gesture_model = *std::move(gesture_model);
   d.contour_bank = *std::move(bank);
+  // Pipeline B: the setting's model, else the built-in one if this build
+  // has one, else none (sessions asking for it are refused).
+  const std::vector<std::string> builtin = perception::BuiltinModelNames();
+  const bool builtin_detector =
+      std::find(builtin.begin(), builtin.end(),
+                perception::kBuiltinGestureDetector) != builtin.end();
+  if (!options.gesture_detector.empty() || builtin_detector) {
+    auto detector =
+        options.gesture_detector.empty()
+            ? perception::LoadBuiltinDetectorModel(
+                  perception::kBuiltinGestureDetector)
+            : perception::LoadDetectorModel(options.gesture_detector);
+    if (detector.ok()) {
+      // Refused at start, once, rather than by every session.
+      if (auto probe = perception::DetectorGestureRecognizer::Create(
+              d.gesture_detection, *detector);
+          !probe.ok()) {
+        detector = probe.status();
+      }
+    }
+    if (!detector.ok()) {
+      return absl::Status(detector.status().code(),
+                          absl::StrCat("setting gesture_detector: ",
+                                       detector.status().message()));
+    }
+    d.gesture_detector = *std::move(detector);
+  }
   return d;
 }
 

@@ -40,15 +40,21 @@ absl::Status CheckPipelines(const v1::PipelineConfig& p,
         "use DIVER_DETECTOR_MDPM or DIVER_DETECTOR_NONE");
   }
   const bool region_cnn = defaults.gesture_model && defaults.contour_bank;
-  if (p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_DETECTOR ||
+  const bool detector = defaults.gesture_detector != nullptr;
+  if ((p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_DETECTOR &&
+       !detector) ||
       (p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_REGION_CNN &&
        !region_cnn)) {
-    return absl::UnimplementedError(
-        absl::StrCat("gesture recognizer ",
-                     v1::GestureRecognizer_Name(p.gesture_recognizer()),
-                     " is not available in this server; use ",
-                     region_cnn ? "GESTURE_RECOGNIZER_REGION_CNN, " : "",
-                     "GESTURE_RECOGNIZER_NONE or send client_token"));
+    return absl::UnimplementedError(absl::StrCat(
+        "gesture recognizer ",
+        v1::GestureRecognizer_Name(p.gesture_recognizer()),
+        " is not available in this server",
+        p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_DETECTOR
+            ? " (it has no gesture_detector model)"
+            : "",
+        "; use ", region_cnn ? "GESTURE_RECOGNIZER_REGION_CNN, " : "",
+        detector ? "GESTURE_RECOGNIZER_DETECTOR, " : "",
+        "GESTURE_RECOGNIZER_NONE or send client_token"));
   }
   if (p.marker_mode() == v1::MARKER_MODE_MARKERS_ONLY ||
       p.marker_mode() == v1::MARKER_MODE_BOTH) {
@@ -219,16 +225,27 @@ absl::StatusOr<std::shared_ptr<Session>> Session::Create(
       break;
   }
   std::unique_ptr<perception::GestureRecognizer> recognizer;
-  if (EffectivePipelines(open.pipelines(), defaults).gesture_recognizer() ==
-      v1::GESTURE_RECOGNIZER_REGION_CNN) {
-    auto gesture_options =
-        GestureOptionsFrom(open.pipelines().gestures(), defaults);
-    if (!gesture_options.ok()) return gesture_options.status();
-    auto region = perception::RegionGestureRecognizer::Create(
-        *std::move(gesture_options), defaults.contour_bank,
-        defaults.gesture_model);
-    if (!region.ok()) return region.status();
-    recognizer = *std::move(region);
+  switch (EffectivePipelines(open.pipelines(), defaults).gesture_recognizer()) {
+    case v1::GESTURE_RECOGNIZER_REGION_CNN: {
+      auto gesture_options =
+          GestureOptionsFrom(open.pipelines().gestures(), defaults);
+      if (!gesture_options.ok()) return gesture_options.status();
+      auto region = perception::RegionGestureRecognizer::Create(
+          *std::move(gesture_options), defaults.contour_bank,
+          defaults.gesture_model);
+      if (!region.ok()) return region.status();
+      recognizer = *std::move(region);
+      break;
+    }
+    case v1::GESTURE_RECOGNIZER_DETECTOR: {
+      auto end_to_end = perception::DetectorGestureRecognizer::Create(
+          defaults.gesture_detection, defaults.gesture_detector);
+      if (!end_to_end.ok()) return end_to_end.status();
+      recognizer = *std::move(end_to_end);
+      break;
+    }
+    default:
+      break;
   }
   return std::shared_ptr<Session>(new Session(
       std::move(id), open, std::move(grammar_name), std::move(grammar), options,
@@ -466,7 +483,10 @@ std::optional<fsm::GesturePair> Session::RecognizeGestures(
     SetBox(h.box, image.cols, image.rows, *out->mutable_box(),
            *out->mutable_normalized_box());
     out->set_confidence(h.confidence);
-    out->set_source(v1::DETECTION_SOURCE_REGION_CNN);
+    out->set_source(pipelines_.gesture_recognizer() ==
+                            v1::GESTURE_RECOGNIZER_DETECTOR
+                        ? v1::DETECTION_SOURCE_DETECTOR
+                        : v1::DETECTION_SOURCE_REGION_CNN);
   }
   return perception::TokenOf(*hands);
 }

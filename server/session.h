@@ -26,6 +26,7 @@
 #include "diverlink/v1/diverlink.pb.h"
 #include "fsm/decoder.h"
 #include "perception/box_tracker.h"
+#include "perception/detector_gesture_recognizer.h"
 #include "perception/diver_detector.h"
 #include "perception/gesture_recognizer.h"
 #include "perception/hand_regions.h"
@@ -58,6 +59,10 @@ struct SessionDefaults {
   std::shared_ptr<const perception::LoadedDetectorModel> gesture_model;
   std::shared_ptr<const perception::ContourBank> contour_bank;
   perception::RegionGestureOptions gestures;
+  // The end-to-end gesture detector (pipeline B; null: sessions asking for
+  // GESTURE_RECOGNIZER_DETECTOR are refused with UNIMPLEMENTED).
+  std::shared_ptr<const perception::LoadedDetectorModel> gesture_detector;
+  perception::DetectorGestureOptions gesture_detection;
 };
 
 class Session {

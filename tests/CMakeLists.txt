@@ -30,8 +30,10 @@ target_include_directories(diverlink_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(diverlink_test_support PRIVATE DIVERLINK_BINARY_DIR="${PROJECT_BINARY_DIR}")
 target_link_libraries(diverlink_test_support PUBLIC absl::statusor absl::time PRIVATE absl::strings diverlink_warnings)
 
+# The gesture detector tests borrow training_test's SSD layout example.
 diverlink_test(server_integration_test server_integration_test.cc
-  diverlink_test_support diverlink_client diverlink_test_grpc_proto diverlink_sim ${OpenCV_LIBS})
+  diverlink_test_support diverlink_client diverlink_test_grpc_proto diverlink_sim ${OpenCV_LIBS}
+  REQUIRES_FIXTURE training_exports)
 add_dependencies(server_integration_test diverlinkd)
 # GCC 12's -Wrestrict misfires inside gtest's printing of protobuf messages
 # (GCC bug 105329, std::string operator+ inlined).

@@ -46,6 +46,7 @@ TEST(OptionsTest, ShippedExampleConfigHoldsTheBuiltInDefaults) {
   EXPECT_EQ(from_file.perception_threads, defaults.perception_threads);
   EXPECT_EQ(from_file.gesture_model, defaults.gesture_model);
   EXPECT_EQ(from_file.hand_colours, defaults.hand_colours);
+  EXPECT_EQ(from_file.gesture_detector, defaults.gesture_detector);
   EXPECT_TRUE(from_file.grammars.empty());
 }
 
@@ -61,6 +62,17 @@ TEST(OptionsTest, ConfigOverridesOnlyWhatItSetsAndResolvesGrammarPaths) {
   EXPECT_EQ(options.grammars[0].name, "lab");
   EXPECT_EQ(options.grammars[0].path,
             path.substr(0, path.rfind('/')) + "/lab.textproto");
+}
+
+TEST(OptionsTest, ModelPathsAreRelativeToTheConfigFile) {
+  const std::string path = ConfigFile(
+      "gesture_detector: \"gd/model.textproto\"\n"
+      "diver_model: \"/abs/model.textproto\"\n");
+  ServerOptions options;
+  ASSERT_TRUE(ApplyConfigFile(path, options).ok());
+  EXPECT_EQ(options.gesture_detector,
+            path.substr(0, path.rfind('/')) + "/gd/model.textproto");
+  EXPECT_EQ(options.diver_model, "/abs/model.textproto");
 }
 
 TEST(OptionsTest, BadValuesAreNamedWithTheFile) {

@@ -5,6 +5,7 @@
 // take-over, caps, expiry, watching, the console RPCs, health, reflection,
 // start-up errors and graceful shutdown.
 
+#include <filesystem>
 #include <fstream>
 #include <memory>
 #include <set>
@@ -1139,6 +1140,117 @@ TEST(ServerStartupTest, UnreadableDiverModelStopsTheServerNamingIt) {
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_THAT(r.log, HasSubstr("setting diver_model"));
   EXPECT_THAT(r.log, HasSubstr("/nonexistent/model.textproto"));
+}
+
+// Pipeline B, given by --gesture_detector: training_test's SSD layout
+// example (hand-set weights: a white cell of an 8 x 6 grid is its class 1,
+// a yellow one its class 2) with its classes named "five" and "ok", written
+// beside its ONNX file in `dir`. Empty when the smoke run is absent.
+std::string GestureDetectorExample(const std::string& dir,
+                                   const char* class1 = "five",
+                                   const char* class2 = "ok") {
+  const std::string example =
+      std::string(DIVERLINK_BINARY_DIR) + "/training-smoke/ssd";
+  std::ifstream in(example + "/model.textproto");
+  if (!in) return "";
+  std::string text(std::istreambuf_iterator<char>(in), {});
+  for (const auto& [from, to] :
+       {std::pair<std::string, std::string>{"\"diver\"", class1},
+        {"\"robot\"", class2}}) {
+    text.replace(text.find(from), from.size(), "\"" + to + "\"");
+  }
+  std::filesystem::copy_file(example + "/model.onnx", dir + "/model.onnx");
+  WriteFile(dir + "/model.textproto", text);
+  return dir + "/model.textproto";
+}
+
+TEST(GestureDetectorTest, DetectorSessionReportsHandsOfTheDetector) {
+  const std::string model = GestureDetectorExample(testing::MakeTempDir());
+  if (model.empty()) GTEST_SKIP() << "no SSD layout example (training_test)";
+  auto server = testing::ServerProcess::Start(
+      {"--gesture_detector=" + model, "--hold_frames=2"});
+  ASSERT_TRUE(server.ok()) << server.status();
+  auto channel = grpc::CreateChannel((*server)->address(),
+                                     grpc::InsecureChannelCredentials());
+  auto stub = v1::DiverLink::NewStub(channel);
+  v1::OpenSession open;
+  open.set_session_id("pipeline-b");
+  open.mutable_pipelines()->set_gesture_recognizer(
+      v1::GESTURE_RECOGNIZER_DETECTOR);
+  auto stream = SessionStream::Open(*stub, open, absl::Seconds(30));
+  ASSERT_TRUE(stream.ok()) << stream.status();
+  EXPECT_EQ((*stream)->opened().session().pipelines().gesture_recognizer(),
+            v1::GESTURE_RECOGNIZER_DETECTOR);
+
+  // A sim frame of a signing diver: the untrained example finds whatever
+  // it finds, without error.
+  auto simulation = sim::Simulation::Create(PoolSigner(1));
+  ASSERT_TRUE(simulation.ok()) << simulation.status();
+  sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
+  auto r = (*stream)->Send(
+      JpegFrame(renderer.Render(simulation->At(0), 0, nullptr), 0));
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->status().code(), 0) << r->status().message();
+
+  // An "ok" on the image's right (the diver's left hand) and a "five" on
+  // its left, held for two frames: the token {ok, 5} is seen.
+  cv::Mat frame(480, 640, CV_8UC3, cv::Scalar(20, 20, 20));
+  cv::rectangle(frame, cv::Rect(88, 168, 80, 80), cv::Scalar::all(255),
+                cv::FILLED);
+  cv::rectangle(frame, cv::Rect(488, 168, 80, 80), cv::Scalar(0, 230, 255),
+                cv::FILLED);
+  for (int f = 1; f <= 2; ++f) {
+    r = (*stream)->Send(JpegFrame(frame, f));
+    ASSERT_TRUE(r.ok()) << r.status();
+    ASSERT_EQ(r->status().code(), 0) << r->status().message();
+    ASSERT_EQ(r->hands_size(), 2);
+    for (const v1::HandDetection& h : r->hands()) {
+      EXPECT_EQ(h.source(), v1::DETECTION_SOURCE_DETECTOR);
+      EXPECT_EQ(h.gesture(), h.side() == v1::HAND_SIDE_LEFT ? v1::GESTURE_OK
+                                                            : v1::GESTURE_FIVE);
+    }
+    EXPECT_TRUE(r->has_observed_token());
+  }
+  // The default recognizer is still the region pipeline.
+  v1::OpenSession plain;
+  plain.set_session_id("pipeline-a");
+  auto region = SessionStream::Open(*stub, plain, absl::Seconds(30));
+  ASSERT_TRUE(region.ok()) << region.status();
+  EXPECT_EQ((*region)->opened().session().pipelines().gesture_recognizer(),
+            v1::GESTURE_RECOGNIZER_REGION_CNN);
+  stream->reset();
+  region->reset();
+  EXPECT_EQ((*server)->Stop(), 0);
+}
+
+TEST(GestureDetectorTest, BadGestureDetectorStopsTheServerNamingTheSetting) {
+  testing::ExitResult r = testing::RunDiverlinkdToExit(
+      {"--listen=127.0.0.1:0", "--gesture_detector=/nonexistent/gd.textproto"},
+      absl::Seconds(20));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.log, HasSubstr("setting gesture_detector"));
+  EXPECT_THAT(r.log, HasSubstr("/nonexistent/gd.textproto"));
+
+  // A detector of divers is not a gesture detector.
+  const std::string divers =
+      GestureDetectorExample(testing::MakeTempDir(), "diver", "robot");
+  if (divers.empty()) GTEST_SKIP() << "no SSD layout example (training_test)";
+  r = testing::RunDiverlinkdToExit(
+      {"--listen=127.0.0.1:0", "--gesture_detector=" + divers},
+      absl::Seconds(20));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.log, HasSubstr("setting gesture_detector"));
+  EXPECT_THAT(r.log, HasSubstr("none is a gesture"));
+}
+
+TEST(GestureDetectorTest, GestureDetectorIsNoDiverModel) {
+  const std::string gestures = GestureDetectorExample(testing::MakeTempDir());
+  if (gestures.empty()) GTEST_SKIP() << "no SSD layout example (training_test)";
+  testing::ExitResult r = testing::RunDiverlinkdToExit(
+      {"--listen=127.0.0.1:0", "--diver_model=" + gestures}, absl::Seconds(20));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.log, HasSubstr("setting diver_model"));
+  EXPECT_THAT(r.log, HasSubstr("none is \"diver\" or \"robot\""));
 }
 
 TEST(ServerStartupTest, AddressInUseIsReported) {
