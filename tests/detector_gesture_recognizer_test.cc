@@ -131,5 +131,25 @@ TEST_F(DetectorGestureRecognizerTest, RefusesModelsWithoutGesturesOrOfCrops) {
   EXPECT_THAT(refused.status().message(), HasSubstr("builtin:gesture-cnn"));
 }
 
+// training_test's one-step export of the real architecture (the centre
+// grid over ten gesture classes, train_diver.py --classes=gestures): an
+// untrained network, so only the path is checked.
+TEST(DetectorGestureRecognizerSmokeTest, TrainedArchitectureRuns) {
+  const std::string dir =
+      std::string(DIVERLINK_BINARY_DIR) + "/training-smoke/gesture-detector";
+  if (!std::filesystem::exists(dir + "/model.textproto"))
+    GTEST_SKIP() << "no smoke-run export at " << dir;
+  auto model = LoadDetectorModel(dir + "/model.textproto");
+  ASSERT_TRUE(model.ok()) << model.status();
+  auto recognizer = DetectorGestureRecognizer::Create({}, *model);
+  ASSERT_TRUE(recognizer.ok()) << recognizer.status();
+  cv::Mat frame(480, 640, CV_8UC3, cv::Scalar(140, 110, 40));
+  cv::circle(frame, cv::Point(250, 200), 20, cv::Scalar(120, 150, 200),
+             cv::FILLED);
+  auto hands = (*recognizer)->Recognize(frame, absl::Now());
+  ASSERT_TRUE(hands.ok()) << hands.status();
+  EXPECT_LE(hands->size(), 2u);
+}
+
 }  // namespace
 }  // namespace diverlink::perception

@@ -26,15 +26,19 @@ const std::string kShippedModel =
     std::string(DIVERLINK_SOURCE_DIR) + "/models/diver-compact/model.textproto";
 
 // The largest absolute difference between the network's outputs on the
-// reference image and PyTorch's, written by training/train_diver.py.
+// reference image and PyTorch's, written by training/train_diver.py (diver
+// and gesture detectors alike).
 double MaxDifferenceFromReference(const std::string& model_dir) {
   absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> model =
       LoadDetectorModel(model_dir + "/model.textproto");
   EXPECT_TRUE(model.ok()) << model.status();
   if (!model.ok()) return INFINITY;
-  absl::StatusOr<std::unique_ptr<OnnxDetector>> detector =
-      OnnxDetector::Create(*model);
+  // Any detector's classes (divers, gestures): the raw outputs are compared.
+  absl::StatusOr<OnnxBoxDetector> detector = OnnxBoxDetector::Create(
+      *model,
+      std::vector<bool>((*model)->description.class_names_size(), true));
   EXPECT_TRUE(detector.ok()) << detector.status();
+  if (!detector.ok()) return INFINITY;
   cv::FileStorage fs(model_dir + "/reference.yml", cv::FileStorage::READ);
   EXPECT_TRUE(fs.isOpened());
   cv::Mat rgb, bgr;
@@ -43,7 +47,7 @@ double MaxDifferenceFromReference(const std::string& model_dir) {
   // resize keeps it as it is.
   EXPECT_EQ(rgb.cols, (*model)->description.input_width());
   cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
-  absl::StatusOr<std::vector<cv::Mat>> outputs = (*detector)->Forward(bgr);
+  absl::StatusOr<std::vector<cv::Mat>> outputs = detector->Forward(bgr);
   EXPECT_TRUE(outputs.ok()) << outputs.status();
   const int n = static_cast<int>(fs["num_outputs"]);
   EXPECT_EQ(outputs->size(), static_cast<size_t>(n));
@@ -87,7 +91,8 @@ TEST_P(ExportedArchitectureTest, MatchesPyTorch) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Architectures, ExportedArchitectureTest,
-                         ::testing::Values("compact", "paper", "ssd", "yolo"));
+                         ::testing::Values("compact", "paper", "ssd", "yolo",
+                                           "gesture-detector"));
 
 // A lab's own model through the generic adapter, end to end: the layout
 // examples' hand-set weights score each cell of an 8 x 6 grid (80 px cells

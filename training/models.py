@@ -83,9 +83,13 @@ class CompactNet(nn.Module):
     input_size = (160, 128)
     stride = 8
 
-    def __init__(self, num_classes=2):
+    def __init__(self, num_classes=2, input_size=None):
+        """`input_size` (width, height), multiples of 16: another input than
+        160x128 (the gesture detector's 320x256 resolves 15-60 px hands)."""
         super().__init__()
         self.num_classes = num_classes
+        if input_size is not None:
+            self.input_size = tuple(input_size)
         self.stem = nn.Sequential(
             *_conv(3, 16, 3, 2),    # 80x64
             *_conv(16, 32, 3, 2),   # 40x32

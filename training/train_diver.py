@@ -1,6 +1,8 @@
 #!/usr/bin/python3
 # SPDX-License-Identifier: Apache-2.0
-"""Trains a diver detector and exports it for perception/'s OnnxDetector.
+"""Trains a detector and exports it for perception/'s ONNX detector adapter:
+divers and robots (OnnxDetector) or, with --classes=gestures, the signers'
+hands named by gesture (pipeline B, DetectorGestureRecognizer).
 
 Run with Debian's interpreter, which has python3-torch, python3-onnx,
 python3-numpy and python3-opencv:
@@ -8,6 +10,15 @@ python3-numpy and python3-opencv:
   /usr/bin/python3 training/train_diver.py --arch=compact \\
       --train=sim:/data/sim/train --val=sim:/data/sim/val \\
       --epochs=12 --out=models/diver-compact
+  /usr/bin/python3 training/train_diver.py --classes=gestures --input=320x256 \\
+      --train=sim:/data/gesture/train --val=sim:/data/gesture/val \\
+      --max_minutes=35 --out=models/gesture-detector
+
+With --classes=gestures a sim frame's labels are its hands with at least
+datasets.MIN_HAND_PIXELS visible pixels, transition frames included (their
+hands show the random shape they are labelled with: datasets.read_sim_hands);
+horizontal flips swap "left" and "right"; the val figure is per hand (the
+right gesture on a box of IoU >= 0.5).
 
 Data sources (repeatable): sim:DIR (diverlink-synth dataset folders),
 yolo:IMAGES,LABELS,NAMES (YOLO txt, e.g. VDD-C) and coco:INSTANCES.json,IMAGES.
@@ -35,15 +46,22 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import datasets  # noqa: E402
 import export  # noqa: E402
 import models  # noqa: E402
+from train_gesture import GESTURES, MIRRORED  # noqa: E402
 
 # Class order of the networks' outputs.
 PAPER_CLASSES = ("diver", "robot", "background")
 GRID_CLASSES = ("diver", "robot")
+# --classes: the centre grid's classes, the sim reader of their boxes and
+# what a horizontal flip makes of each class index.
+CLASS_SETS = {
+    "divers": (GRID_CLASSES, datasets.read_sim, {}),
+    "gestures": (GESTURES, datasets.read_sim_hands, {**MIRRORED, **{b: a for a, b in MIRRORED.items()}}),
+}
 
 
-def load_samples(specs):
+def load_samples(specs, read_sim=datasets.read_sim):
     try:
-        return datasets.read_sources(specs, datasets.read_sim)
+        return datasets.read_sources(specs, read_sim)
     except ValueError as e:
         raise SystemExit(str(e)) from e
 
@@ -53,9 +71,9 @@ def preprocess(bgr, size):
     return cv2.cvtColor(cv2.resize(bgr, size, interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2RGB)
 
 
-def load_images(samples, size):
+def load_images(samples, size, classes=GRID_CLASSES):
     """uint8 (N, H, W, 3) RGB at the network's input size, and the boxes of
-    each sample scaled to it (class index, x0, y0, x1, y1)."""
+    each sample scaled to it (index in `classes`, x0, y0, x1, y1)."""
     images = np.empty((len(samples), size[1], size[0], 3), np.uint8)
     boxes = []
     for i, s in enumerate(samples):
@@ -64,20 +82,22 @@ def load_images(samples, size):
             raise SystemExit(f"{s.image}: cannot read the image")
         images[i] = preprocess(bgr, size)
         sx, sy = size[0] / bgr.shape[1], size[1] / bgr.shape[0]
-        boxes.append([(GRID_CLASSES.index(b.name), b.x_min * sx, b.y_min * sy, b.x_max * sx, b.y_max * sy)
-                      for b in s.boxes if b.name in GRID_CLASSES])
+        boxes.append([(classes.index(b.name), b.x_min * sx, b.y_min * sy, b.x_max * sx, b.y_max * sy)
+                      for b in s.boxes if b.name in classes])
     return images, boxes
 
 
-def augment(images, boxes, rng, size):
-    """Random horizontal flips and brightness/contrast jitter."""
+def augment(images, boxes, rng, size, mirrored=None):
+    """Random horizontal flips (class c becomes mirrored.get(c, c)) and
+    brightness/contrast jitter."""
+    mirrored = mirrored or {}
     images = images.astype(np.float32)
     out_boxes = []
     for i in range(len(images)):
         b = boxes[i]
         if rng.random() < 0.5:
             images[i] = images[i, :, ::-1]
-            b = [(c, size[0] - x1, y0, size[0] - x0, y1) for c, x0, y0, x1, y1 in b]
+            b = [(mirrored.get(c, c), size[0] - x1, y0, size[0] - x0, y1) for c, x0, y0, x1, y1 in b]
         gain, bias = rng.uniform(0.8, 1.2), rng.uniform(-20, 20)
         images[i] = np.clip(images[i] * gain + bias, 0, 255)
         out_boxes.append(b)
@@ -90,11 +110,11 @@ def to_blob(images):
 
 # --- The compact model: centre-grid targets, loss and decoding. -------------
 
-def grid_targets(boxes, grid, stride):
+def grid_targets(boxes, grid, stride, num_classes=len(GRID_CLASSES)):
     """Heat maps (N, C, H, W) with a Gaussian at each box centre, box targets
     (N, 4, H, W) and their mask (N, H, W) at the centre cells."""
     n, (gw, gh) = len(boxes), grid
-    heat = np.zeros((n, len(GRID_CLASSES), gh, gw), np.float32)
+    heat = np.zeros((n, num_classes, gh, gw), np.float32)
     target = np.zeros((n, 4, gh, gw), np.float32)
     mask = np.zeros((n, gh, gw), np.float32)
     ys, xs = np.mgrid[0:gh, 0:gw].astype(np.float32)
@@ -115,7 +135,7 @@ def grid_targets(boxes, grid, stride):
 def grid_loss(outputs, boxes, model):
     centres, box_out = outputs
     grid = (centres.shape[3], centres.shape[2])
-    heat, target, mask = grid_targets(boxes, grid, model.stride)
+    heat, target, mask = grid_targets(boxes, grid, model.stride, model.num_classes)
     p = torch.sigmoid(centres).clamp(1e-4, 1 - 1e-4)
     pos = heat.eq(1).float()
     # CenterNet's penalty-reduced focal loss.
@@ -147,6 +167,48 @@ def decode_grid(centres, box_out, stride, threshold):
             found.append((k, score.item(), cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2))
         results.append(found)
     return results
+
+
+def decode_peaks(centres, box_out, stride, threshold, nms_iou=0.3):
+    """Every 3x3 peak of each class's centre map at or above `threshold`,
+    suppressed per class (the C++ CENTER_GRID decoder's rule):
+    [(class, score, x0, y0, x1, y1) ...] per image."""
+    p = torch.sigmoid(centres)
+    peaks = (p == F.max_pool2d(p, 3, 1, 1)) & (p >= threshold)
+    results = []
+    for i in range(len(p)):
+        found = []
+        for k, row, col in peaks[i].nonzero().tolist():
+            dx, dy = torch.sigmoid(box_out[i, :2, row, col]).tolist()
+            w, h = torch.exp(box_out[i, 2:, row, col].clamp(max=20)).tolist()
+            cx, cy = (col + dx) * stride, (row + dy) * stride
+            found.append((k, p[i, k, row, col].item(), cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2))
+        found.sort(key=lambda f: -f[1])
+        kept = []
+        for f in found:
+            if all(k[0] != f[0] or iou(k[2:], f[2:]) <= nms_iou for k in kept):
+                kept.append(f)
+        results.append(kept)
+    return results
+
+
+def hand_metrics(predictions, boxes):
+    """Per labelled hand: correct when a detection of its class has IoU >=
+    0.5 with it; spurious: detections that match no hand of their class,
+    per frame."""
+    hands = correct = spurious = 0
+    for found, image_boxes in zip(predictions, boxes):
+        used = set()
+        for c, *box in image_boxes:
+            hands += 1
+            match = next((j for j, f in enumerate(found)
+                          if j not in used and f[0] == c and iou(f[2:], box) >= 0.5), None)
+            if match is not None:
+                used.add(match)
+                correct += 1
+        spurious += len(found) - len(used)
+    return {"hands": hands, "hand_accuracy": correct / max(hands, 1),
+            "spurious_per_frame": spurious / max(len(boxes), 1), "frames": len(boxes)}
 
 
 # --- The paper's model: one object per image. --------------------------------
@@ -228,18 +290,35 @@ def diver_metrics(predictions, boxes):
             "negative_frames": negatives}
 
 
-def predict(model, images, threshold, batch=64):
+def predict(model, images, threshold, batch=64, peaks=False):
+    """Decoded boxes per image: the best per class, or with `peaks` every
+    peak (the gesture detector's two hands may be of one class)."""
     model.eval()
     results = []
     with torch.no_grad():
         for start in range(0, len(images), batch):
             out = model(to_blob(images[start:start + batch]))
-            if isinstance(model, models.CompactNet):
+            if peaks:
+                results += decode_peaks(*out, model.stride, threshold)
+            elif isinstance(model, models.CompactNet):
                 results += decode_grid(*out, model.stride, threshold)
             else:
                 results += decode_paper(*out, model.input_size, threshold)
     model.train()
     return results
+
+
+def choose_hand_threshold(model, images, boxes):
+    """The gesture detector's threshold: the most correct hands minus a
+    tenth of the spurious boxes per frame on val."""
+    found = predict(model, images, 0.2, peaks=True)
+    best = None
+    for t in (0.2, 0.3, 0.4, 0.5, 0.6, 0.7):
+        m = hand_metrics([[f for f in image if f[1] >= t] for image in found], boxes)
+        value = m["hand_accuracy"] - 0.1 * m["spurious_per_frame"]
+        if best is None or value > best[0]:
+            best = (value, t, m)
+    return best[1], best[2]
 
 
 def choose_threshold(model, images, boxes):
@@ -257,15 +336,15 @@ def choose_threshold(model, images, boxes):
 
 # --- Export. -----------------------------------------------------------------
 
-def write_description(model, path, threshold):
+def write_description(model, path, threshold, classes=GRID_CLASSES, name=None):
     w, h = model.input_size
     grid = isinstance(model, models.CompactNet)
-    classes = GRID_CLASSES if grid else PAPER_CLASSES
+    classes = classes if grid else PAPER_CLASSES
     outputs = ("centres", "boxes") if grid else ("logits", "boxes")
     lines = [
         "# SPDX-License-Identifier: Apache-2.0",
         "# Written by training/train_diver.py; schema: perception/detector_model.proto.",
-        f'name: "diver-{"compact" if grid else "paper"}"',
+        f'name: "{name or ("diver-compact" if grid else "diver-paper")}"',
         'onnx_file: "model.onnx"',
         f"input_width: {w}",
         f"input_height: {h}",
@@ -276,7 +355,7 @@ def write_description(model, path, threshold):
         f"layout: {'OUTPUT_LAYOUT_CENTER_GRID' if grid else 'OUTPUT_LAYOUT_CLASSIFY_REGRESS'}",
         *[f'output_names: "{o}"' for o in outputs],
         f"score_threshold: {threshold}",
-        "nms_iou: 0.4" if grid else "nms_iou: 0",
+        ("nms_iou: 0.3" if classes == GESTURES else "nms_iou: 0.4") if grid else "nms_iou: 0",
     ]
     with open(path, "w") as f:
         f.write("\n".join(lines) + "\n")
@@ -285,6 +364,13 @@ def write_description(model, path, threshold):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--arch", choices=sorted(models.ARCHITECTURES), default="compact")
+    ap.add_argument("--classes", choices=sorted(CLASS_SETS), default="divers",
+                    help="divers (diver, robot) or gestures (the ten, on the signers' hands; compact only)")
+    ap.add_argument("--input", default="", help="compact: input WxH (multiples of 16), e.g. 320x256")
+    ap.add_argument("--frame_step", type=int, default=1, help="use every Nth frame of each set")
+    ap.add_argument("--max_minutes", type=float, default=0,
+                    help="stop training after this long; the learning rate then follows the clock "
+                    "(10 %% warm-up, cosine decay) instead of the step count")
     ap.add_argument("--train", action="append", required=True, help="data source (repeatable)")
     ap.add_argument("--val", action="append", required=True, help="data source (repeatable)")
     ap.add_argument("--epochs", type=int, default=12)
@@ -304,17 +390,28 @@ def main():
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
     rng = np.random.default_rng(args.seed)
-    model = models.ARCHITECTURES[args.arch]()
+    classes, read_sim, mirrored = CLASS_SETS[args.classes]
+    gestures = args.classes == "gestures"
+    if args.arch == "paper":
+        if gestures or args.input:
+            raise SystemExit("--classes=gestures and --input are for --arch=compact")
+        model = models.PaperNet()
+    else:
+        input_size = tuple(int(v) for v in args.input.split("x")) if args.input else None
+        if input_size and (len(input_size) != 2 or any(v <= 0 or v % 16 for v in input_size)):
+            raise SystemExit(f"--input={args.input}: want WxH, multiples of 16")
+        model = models.CompactNet(len(classes), input_size)
     size = model.input_size
 
-    train, val = load_samples(args.train), load_samples(args.val)
+    train, val = load_samples(args.train, read_sim), load_samples(args.val, read_sim)
+    train, val = train[::args.frame_step], val[::args.frame_step]
     if args.max_samples:
         train, val = train[:args.max_samples], val[:args.max_samples]
     if not train or not val:
         raise SystemExit("no training or validation samples")
     t0 = time.time()
-    train_images, train_boxes = load_images(train, size)
-    val_images, val_boxes = load_images(val, size)
+    train_images, train_boxes = load_images(train, size, classes)
+    val_images, val_boxes = load_images(val, size, classes)
     print(f"{len(train)} train / {len(val)} val images at {size[0]}x{size[1]} "
           f"loaded in {time.time() - t0:.0f} s", flush=True)
 
@@ -326,8 +423,21 @@ def main():
         loss_fn = grid_loss
     steps_per_epoch = math.ceil(len(train) / args.batch)
     total_steps = args.max_steps or args.epochs * steps_per_epoch
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=opt.param_groups[0]["lr"],
-                                                total_steps=total_steps, pct_start=0.1)
+    max_lr = opt.param_groups[0]["lr"]
+    if args.max_minutes:
+        budget, started = args.max_minutes * 60, time.time()
+
+        class ClockSchedule:
+            def step(self):
+                f = min((time.time() - started) / budget, 1.0)
+                lr = max_lr * (f / 0.1 if f < 0.1 else 0.5 * (1 + math.cos(math.pi * (f - 0.1) / 0.9)))
+                for g in opt.param_groups:
+                    g["lr"] = max(lr, max_lr * 1e-3)
+        sched = ClockSchedule()
+        sched.step()
+    else:
+        sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=max_lr, total_steps=total_steps, pct_start=0.1)
+    out_of_time = False
     os.makedirs(args.out, exist_ok=True)
     history, step = [], 0
     for epoch in range(args.epochs):
@@ -335,7 +445,7 @@ def main():
         t0, losses = time.time(), []
         for start in range(0, len(order), args.batch):
             idx = order[start:start + args.batch]
-            images, boxes = augment(train_images[idx], [train_boxes[i] for i in idx], rng, size)
+            images, boxes = augment(train_images[idx], [train_boxes[i] for i in idx], rng, size, mirrored)
             loss = loss_fn(model(torch.from_numpy(images.transpose(0, 3, 1, 2).copy() / 255.0)), boxes, model)
             opt.zero_grad()
             loss.backward()
@@ -345,25 +455,30 @@ def main():
             step += 1
             if not math.isfinite(losses[-1]):
                 raise SystemExit(f"epoch {epoch} step {step}: loss is {losses[-1]}")
-            if step >= total_steps:
+            out_of_time = bool(args.max_minutes) and time.time() - started >= budget
+            if step >= total_steps or out_of_time:
                 break
-        m = diver_metrics(predict(model, val_images, 0.5), val_boxes)
+        m = (hand_metrics(predict(model, val_images, 0.5, peaks=True), val_boxes) if gestures
+             else diver_metrics(predict(model, val_images, 0.5), val_boxes))
         history.append({"epoch": epoch, "loss": float(np.mean(losses)), "val_at_0.5": m,
                         "seconds": time.time() - t0})
         print(json.dumps(history[-1]), flush=True)
-        if step >= total_steps:
+        if step >= total_steps or out_of_time:
             break
 
-    threshold, val_metrics = choose_threshold(model, val_images, val_boxes)
+    threshold, val_metrics = (choose_hand_threshold if gestures else choose_threshold)(
+        model, val_images, val_boxes)
     if not args.no_weights:
         torch.save(model.state_dict(), os.path.join(args.out, "weights.pt"))
     names = ("centres", "boxes") if args.arch == "compact" else ("logits", "boxes")
     export.export_onnx(model, os.path.join(args.out, "model.onnx"), names)
-    write_description(model, os.path.join(args.out, "model.textproto"), threshold)
+    write_description(model, os.path.join(args.out, "model.textproto"), threshold, classes,
+                      "gesture-detector" if gestures else None)
     export.write_reference(model, os.path.join(args.out, "reference.yml"), val_images[0], to_blob)
     macs, params = models.count_macs_and_params(model)
     with open(os.path.join(args.out, "metrics.json"), "w") as f:
-        json.dump({"arch": args.arch, "command": " ".join(sys.argv), "seed": args.seed,
+        json.dump({"arch": args.arch, "classes": args.classes, "input": list(size),
+                   "command": " ".join(sys.argv), "seed": args.seed,
                    "train_images": len(train), "val_images": len(val), "steps": step,
                    "macs": macs, "params": params, "score_threshold": threshold,
                    "val": val_metrics, "history": history}, f, indent=1)

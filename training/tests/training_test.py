@@ -3,7 +3,8 @@
 """Tests of training/: the annotation readers on small files written here
 (diver boxes and gesture-labelled hands), the gesture CNN's crop rule and
 its LRN export, a one-step smoke run of train_diver.py for each
-architecture and of train_gesture.py on tiny sim data sets, and the SSD and
+architecture and for the gesture detector (--classes=gestures) and of
+train_gesture.py on tiny sim data sets, and the SSD and
 YOLO layout examples of export_layout_examples.py; the C++
 onnx_detector_test and onnx_classifier_test then load their exports.
 
@@ -31,6 +32,7 @@ import datasets  # noqa: E402
 import export  # noqa: E402
 import export_layout_examples as examples  # noqa: E402
 import models  # noqa: E402
+import train_diver  # noqa: E402
 import train_gesture  # noqa: E402
 
 ARGS = None
@@ -274,6 +276,21 @@ class SmokeRunTest(unittest.TestCase):
     """One optimiser step per architecture, then the export; the C++ test
     compares the exported networks with the reference outputs written here."""
 
+    def test_flips_swap_left_and_right_gestures_only(self):
+        classes, _, mirrored = train_diver.CLASS_SETS["gestures"]
+        images = np.zeros((1, 4, 8, 3), np.uint8)
+        boxes = [[(classes.index("left"), 1, 0, 3, 2), (classes.index("five"), 5, 0, 7, 2)]]
+
+        class Always:  # A generator whose every draw flips.
+            def random(self):
+                return 0.0
+
+            def uniform(self, lo, hi):
+                return (lo + hi) / 2
+
+        _, flipped = train_diver.augment(images, boxes, Always(), (8, 4), mirrored)
+        self.assertEqual(flipped, [[(classes.index("right"), 5, 0, 7, 2), (classes.index("five"), 1, 0, 3, 2)]])
+
     def test_one_step_per_architecture(self):
         if not ARGS.synth:
             self.skipTest("no --synth binary given")
@@ -283,38 +300,49 @@ class SmokeRunTest(unittest.TestCase):
                             "--episodes=1", "--frames=2", "--width=320", "--height=240",
                             f"--out={data}"], check=True, stdout=subprocess.DEVNULL)
         for arch in ("compact", "paper"):
-            out = os.path.join(ARGS.export_dir, arch)
-            subprocess.run([sys.executable, os.path.join(TRAINING, "train_diver.py"),
-                            f"--arch={arch}", f"--train=sim:{data}/train", f"--val=sim:{data}/val",
-                            "--epochs=1", "--max_steps=1", "--batch=2", "--no_weights", f"--out={out}"],
-                           check=True, stdout=subprocess.DEVNULL)
-            for name in ("model.onnx", "model.textproto", "reference.yml", "metrics.json"):
-                self.assertTrue(os.path.exists(os.path.join(out, name)), f"{arch}: no {name}")
-            with open(os.path.join(out, "metrics.json")) as f:
-                self.assertEqual(json.load(f)["steps"], 1)
+            self.one_step("train_diver.py", arch, data, f"--arch={arch}", "--batch=2", "--no_weights")
 
-    def test_one_step_of_the_gesture_cnn(self):
-        if not ARGS.synth:
-            self.skipTest("no --synth binary given")
+    def one_step(self, script, name, data, *flags):
+        """Runs `script` for one step on `data` into export_dir/`name`;
+        checks its four files and returns (metrics.json, model.textproto)."""
+        out = os.path.join(ARGS.export_dir, name)
+        subprocess.run([sys.executable, os.path.join(TRAINING, script), f"--train=sim:{data}/train",
+                        f"--val=sim:{data}/val", "--epochs=1", "--max_steps=1", *flags, f"--out={out}"],
+                       check=True, stdout=subprocess.DEVNULL)
+        for file in ("model.onnx", "model.textproto", "reference.yml", "metrics.json"):
+            self.assertTrue(os.path.exists(os.path.join(out, file)), f"{name}: no {file}")
+        with open(os.path.join(out, "metrics.json")) as f:
+            metrics = json.load(f)
+        self.assertEqual(metrics["steps"], 1)
+        with open(os.path.join(out, "model.textproto")) as f:
+            return metrics, f.read()
+
+    def signer_data(self):
+        """One signer episode per split (written once)."""
         data = os.path.join(ARGS.export_dir, "gesture-data")
         for split in ("train", "val"):
             # Twelve frames: past the lead-in (at most 10) into a held token.
             subprocess.run([ARGS.synth, "dataset", "--kind=signer", f"--split={split}",
                             "--episodes=1", "--frames=12", f"--out={data}"],
                            check=True, stdout=subprocess.DEVNULL)
-        out = os.path.join(ARGS.export_dir, "gesture")
-        subprocess.run([sys.executable, os.path.join(TRAINING, "train_gesture.py"),
-                        f"--train=sim:{data}/train", f"--val=sim:{data}/val",
-                        "--epochs=1", "--max_steps=1", "--batch=4", f"--out={out}"],
-                       check=True, stdout=subprocess.DEVNULL)
-        for name in ("model.onnx", "model.textproto", "reference.yml", "metrics.json"):
-            self.assertTrue(os.path.exists(os.path.join(out, name)), f"gesture: no {name}")
-        with open(os.path.join(out, "metrics.json")) as f:
-            metrics = json.load(f)
-        self.assertEqual(metrics["steps"], 1)
+        return data
+
+    def test_one_step_of_the_gesture_detector(self):
+        if not ARGS.synth:
+            self.skipTest("no --synth binary given")
+        metrics, text = self.one_step("train_diver.py", "gesture-detector", self.signer_data(),
+                                      "--classes=gestures", "--input=320x240", "--batch=2", "--no_weights")
+        self.assertIn("hand_accuracy", metrics["val"])
+        self.assertIn("layout: OUTPUT_LAYOUT_CENTER_GRID", text)
+        self.assertIn('class_names: "ok"', text)
+        self.assertIn("input_width: 320", text)
+
+    def test_one_step_of_the_gesture_cnn(self):
+        if not ARGS.synth:
+            self.skipTest("no --synth binary given")
+        metrics, text = self.one_step("train_gesture.py", "gesture", self.signer_data(), "--batch=4")
         self.assertEqual(len(metrics["val"]["confusion"]), 10)
-        with open(os.path.join(out, "model.textproto")) as f:
-            self.assertIn("layout: OUTPUT_LAYOUT_CLASSIFIER", f.read())
+        self.assertIn("layout: OUTPUT_LAYOUT_CLASSIFIER", text)
 
 
 class LayoutExamplesTest(unittest.TestCase):
