@@ -285,7 +285,7 @@ absl::StatusOr<std::vector<HandRegion>> HandRegionSelector::Select(
     }
     const cv::Rect r = cv::boundingRect(region.contour);
     region.box = cv::Rect2f(r) & cv::Rect2f(0, 0, bgr.cols, bgr.rows);
-    if (IsOutlier(region.box, time)) continue;
+    region.outlier = IsOutlier(region.box, time);
     std::vector<int> hull_indices;
     cv::convexHull(region.contour, hull_indices);
     for (int i : hull_indices) region.hull.push_back(region.contour[i]);
@@ -312,8 +312,13 @@ absl::StatusOr<std::vector<HandRegion>> HandRegionSelector::Select(
     region.match = match;
     regions.push_back(std::move(region));
   }
+  // Regions that agree with the cached hands come first, then the rest by
+  // shape; the max_regions cut rejects outliers only when enough regions
+  // agree. A hard rejection would lock onto a cached mistake (or lose hands
+  // that moved) for the cache's whole lifetime.
   std::sort(regions.begin(), regions.end(),
             [](const HandRegion& a, const HandRegion& b) {
+              if (a.outlier != b.outlier) return b.outlier;
               return a.match.distance < b.match.distance;
             });
   if (static_cast<int>(regions.size()) > options_.max_regions) {
@@ -347,7 +352,9 @@ bool HandRegionSelector::IsOutlier(const cv::Rect2f& box,
 
 void HandRegionSelector::Remember(const std::vector<cv::Rect2f>& hands,
                                   absl::Time time) {
-  if (hands.empty()) return;  // Keep the last sighting until it expires.
+  // Only a pair of hands is a sighting worth trusting; keep the last one
+  // until it expires.
+  if (hands.size() < 2) return;
   cached_hands_ = hands;
   cached_time_ = time;
 }

@@ -99,12 +99,13 @@ struct HandRegionOptions {
   // Region area as a share of the frame.
   double min_area = 0.0002, max_area = 0.05;
   // Regions whose closest bank shape is farther than this are not hands.
-  double max_shape_distance = 0.6;
+  double max_shape_distance = 1.0;
   int max_regions = 4;  // The best-matching regions returned.
-  // Outlier rejection against the hands of recent frames (used when there
-  // are some, never required): a region more than this many hand sizes
-  // from every cached hand, or whose size differs from theirs by more than
-  // this factor, is rejected.
+  // Outlier rejection against the last pair of hands (used when there is
+  // one, never required): a region more than this many hand sizes from
+  // every cached hand, or whose size differs from theirs by more than this
+  // factor, is an outlier; outliers rank after every other region, so the
+  // max_regions cut drops them when enough regions agree with the cache.
   double max_jump_hand_sizes = 3;
   double max_scale_change = 2.5;
   absl::Duration cache_lifetime = absl::Seconds(1);
@@ -122,6 +123,8 @@ struct HandRegion {
   // Contour points of sharp convex curvature (fingertip candidates).
   std::vector<cv::Point> curvature_points;
   ContourBank::Match match;  // The closest reference shape.
+  // Inconsistent with the cached hands (ranked after the consistent ones).
+  bool outlier = false;
 };
 
 class HandRegionSelector {
@@ -135,7 +138,8 @@ class HandRegionSelector {
                                                  absl::Time time);
 
   // Caches where the hands were found (after classification) for the
-  // outlier rejection of the next frames.
+  // outlier rejection of the next frames; fewer than two hands leave the
+  // cache as it is.
   void Remember(const std::vector<cv::Rect2f>& hands, absl::Time time);
   void Reset();
 

@@ -160,25 +160,58 @@ TEST(HandRegionSelectorTest, IgnoresWaterAndNonHandShapes) {
   EXPECT_TRUE(regions->empty());
 }
 
-TEST(HandRegionSelectorTest, CachedHandsRejectFarRegionsUntilTheyExpire) {
+TEST(HandRegionSelectorTest, CachedHandsWinTheCutOverFarRegions) {
+  // Two hands in the frame; room for one region only.
+  std::vector<cv::Rect> truth;
+  cv::Mat frame = WaterFrame(
+      {{Gesture::kFive, {150, 300}}, {Gesture::kFive, {520, 300}}}, &truth);
+  HandRegionOptions options = WaterOptions();
+  options.max_regions = 1;
+  HandRegionSelector selector(options, Bank());
+  const absl::Time t0 = absl::UnixEpoch();
+  for (const cv::Rect& seen : truth) {
+    const cv::Rect2f hand(seen);
+    // The last pair was seen around this hand: it wins the cut.
+    selector.Remember({hand, hand + cv::Point2f(0, 10)}, t0);
+    auto regions = selector.Select(frame, t0 + absl::Milliseconds(100));
+    ASSERT_TRUE(regions.ok());
+    ASSERT_EQ(regions->size(), 1u);
+    EXPECT_GE(Iou(regions->front().box, hand), 0.5f) << seen;
+    EXPECT_FALSE(regions->front().outlier);
+  }
+  // After the cache's lifetime, or a reset, every region is a candidate.
+  options.max_regions = 4;
+  HandRegionSelector wide(options, Bank());
+  wide.Remember({cv::Rect2f(truth[0]), cv::Rect2f(truth[0])}, t0);
+  auto later = wide.Select(frame, t0 + absl::Seconds(2));
+  ASSERT_TRUE(later.ok());
+  EXPECT_EQ(later->size(), 2u);
+  for (const HandRegion& r : *later) EXPECT_FALSE(r.outlier);
+  wide.Remember({cv::Rect2f(truth[0]), cv::Rect2f(truth[0])}, t0);
+  wide.Reset();
+  auto after_reset = wide.Select(frame, t0);
+  ASSERT_TRUE(after_reset.ok());
+  for (const HandRegion& r : *after_reset) EXPECT_FALSE(r.outlier);
+}
+
+TEST(HandRegionSelectorTest, AStaleCacheDoesNotLockOutTheHands) {
   std::vector<cv::Rect> truth;
   cv::Mat frame = WaterFrame({{Gesture::kFive, {500, 300}}}, &truth);
   HandRegionSelector selector(WaterOptions(), Bank());
   const absl::Time t0 = absl::UnixEpoch();
-  // The hands were last seen far to the left.
-  selector.Remember({cv::Rect2f(40, 250, 30, 40)}, t0);
-  auto near_in_time = selector.Select(frame, t0 + absl::Milliseconds(100));
-  ASSERT_TRUE(near_in_time.ok());
-  EXPECT_TRUE(near_in_time->empty());
-  auto later = selector.Select(frame, t0 + absl::Seconds(2));
-  ASSERT_TRUE(later.ok());
-  EXPECT_FALSE(later->empty());
-  selector.Reset();
-  selector.Remember({cv::Rect2f(40, 250, 30, 40)}, t0);
-  selector.Reset();
-  auto after_reset = selector.Select(frame, t0);
-  ASSERT_TRUE(after_reset.ok());
-  EXPECT_FALSE(after_reset->empty());
+  // The last pair was far to the left; no region agrees with it now.
+  selector.Remember({cv::Rect2f(40, 250, 30, 40), cv::Rect2f(90, 250, 30, 40)},
+                    t0);
+  auto regions = selector.Select(frame, t0 + absl::Milliseconds(100));
+  ASSERT_TRUE(regions.ok());
+  ASSERT_EQ(regions->size(), 1u);
+  EXPECT_TRUE(regions->front().outlier);
+  // A single hand is not a sighting: it does not replace the cache.
+  selector.Remember({cv::Rect2f(500, 250, 30, 40)}, t0);
+  auto again = selector.Select(frame, t0 + absl::Milliseconds(200));
+  ASSERT_TRUE(again.ok());
+  ASSERT_EQ(again->size(), 1u);
+  EXPECT_TRUE(again->front().outlier);
 }
 
 TEST(HandRegionSelectorTest, RefusesNonBgrImages) {
