@@ -1,10 +1,13 @@
 // SPDX-License-Identifier: Apache-2.0
 //
-// Gesture pipeline speed on one core (the target for pipeline A,
-// region selection + the 32x32 CNN: >= 200 frames/s at 640x480, JPEG decode
-// included): a 640x480 pool frame of a diver signing, decoded and
-// recognised per iteration; also region selection alone.
+// Gesture pipeline speed on one core (the targets at 640x480, JPEG
+// decode included: pipeline A, region selection + the 32x32 CNN, >= 200
+// frames/s; pipeline B, the end-to-end detector, >= 60): a 640x480 pool
+// frame of a diver signing, decoded and recognised per iteration; also
+// region selection alone. Pipeline B runs the built-in gesture-detector, or
+// the description in $DIVERLINK_GESTURE_DETECTOR (skipped without either).
 
+#include <cstdlib>
 #include <memory>
 #include <string>
 #include <vector>
@@ -13,6 +16,7 @@
 #include "opencv2/core/utility.hpp"
 #include "opencv2/imgcodecs.hpp"
 #include "perception/builtin_models.h"
+#include "perception/detector_gesture_recognizer.h"
 #include "perception/region_gesture_recognizer.h"
 #include "sim/renderer.h"
 #include "sim/simulation.h"
@@ -53,17 +57,11 @@ perception::RegionGestureOptions Options() {
   return options;
 }
 
-void BM_RegionCnnDecodeAndRecognize(benchmark::State& state) {
-  cv::setNumThreads(1);
-  auto model =
-      perception::LoadBuiltinDetectorModel(perception::kDefaultGestureModel);
-  auto bank = perception::BuiltinContourBank();
-  if (!model.ok() || !bank.ok()) {
-    state.SkipWithError("cannot load the built-in gesture model or bank");
-    return;
-  }
-  auto recognizer =
-      perception::RegionGestureRecognizer::Create(Options(), *bank, *model);
+// Per iteration: the JPEG decoded and recognised.
+template <typename Recognizer>
+void DecodeAndRecognize(
+    benchmark::State& state,
+    absl::StatusOr<std::unique_ptr<Recognizer>> recognizer) {
   if (!recognizer.ok()) {
     state.SkipWithError(std::string(recognizer.status().message()).c_str());
     return;
@@ -81,7 +79,36 @@ void BM_RegionCnnDecodeAndRecognize(benchmark::State& state) {
   state.counters["hands"] =
       static_cast<double>(hands) / static_cast<double>(state.iterations());
 }
+
+void BM_RegionCnnDecodeAndRecognize(benchmark::State& state) {
+  cv::setNumThreads(1);
+  auto model =
+      perception::LoadBuiltinDetectorModel(perception::kDefaultGestureModel);
+  auto bank = perception::BuiltinContourBank();
+  if (!model.ok() || !bank.ok()) {
+    state.SkipWithError("cannot load the built-in gesture model or bank");
+    return;
+  }
+  DecodeAndRecognize(state, perception::RegionGestureRecognizer::Create(
+                                Options(), *bank, *model));
+}
 BENCHMARK(BM_RegionCnnDecodeAndRecognize)->Unit(benchmark::kMillisecond);
+
+void BM_DetectorDecodeAndRecognize(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const char* path = std::getenv("DIVERLINK_GESTURE_DETECTOR");
+  auto model = path != nullptr && *path != '\0'
+                   ? perception::LoadDetectorModel(path)
+                   : perception::LoadBuiltinDetectorModel(
+                         perception::kBuiltinGestureDetector);
+  if (!model.ok()) {
+    state.SkipWithError(std::string(model.status().message()).c_str());
+    return;
+  }
+  DecodeAndRecognize(state,
+                     perception::DetectorGestureRecognizer::Create({}, *model));
+}
+BENCHMARK(BM_DetectorDecodeAndRecognize)->Unit(benchmark::kMillisecond);
 
 void BM_RegionSelectionOnly(benchmark::State& state) {
   cv::setNumThreads(1);
