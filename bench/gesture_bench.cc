@@ -5,7 +5,7 @@
 // frames/s; pipeline B, the end-to-end detector, >= 60): a 640x480 pool
 // frame of a diver signing, decoded and recognised per iteration; also
 // region selection alone. Pipeline B runs the built-in gesture-detector, or
-// the description in $DIVERLINK_GESTURE_DETECTOR (skipped without either).
+// the description in $DIVERLINK_GESTURE_DETECTOR.
 
 #include <cstdlib>
 #include <memory>
@@ -100,7 +100,7 @@ void BM_DetectorDecodeAndRecognize(benchmark::State& state) {
   auto model = path != nullptr && *path != '\0'
                    ? perception::LoadDetectorModel(path)
                    : perception::LoadBuiltinDetectorModel(
-                         perception::kBuiltinGestureDetector);
+                         perception::kDefaultGestureDetector);
   if (!model.ok()) {
     state.SkipWithError(std::string(model.status().message()).c_str());
     return;

@@ -65,7 +65,7 @@ ABSL_FLAG(std::string, pipeline, "region",
 ABSL_FLAG(std::string, gesture_detector, "",
           "gestures, --pipeline=detector: the detector's description "
           "(detector_model.proto, gesture class names); empty: the built-in "
-          "gesture-detector, if this build has one.");
+          "gesture-detector.");
 ABSL_FLAG(int, hold_frames, 10,
           "gestures: the decoder's hold for the instruction videos.");
 
@@ -153,7 +153,7 @@ absl::StatusOr<diverlink::eval::RecognizerFactory> DetectorRecognizers() {
   namespace perception = diverlink::perception;
   const std::string path = absl::GetFlag(FLAGS_gesture_detector);
   auto model = path.empty() ? perception::LoadBuiltinDetectorModel(
-                                  perception::kBuiltinGestureDetector)
+                                  perception::kDefaultGestureDetector)
                             : perception::LoadDetectorModel(path);
   if (!model.ok()) {
     return absl::Status(

@@ -8,13 +8,16 @@ diverlink_proto_library(diverlink_detector_model_proto PROTOS perception/detecto
 # Compile the shipped models into the library (builtin_models.h).
 set(DIVER_COMPACT_DIR ${PROJECT_SOURCE_DIR}/models/diver-compact)
 set(GESTURE_CNN_DIR ${PROJECT_SOURCE_DIR}/models/gesture-cnn)
+set(GESTURE_DETECTOR_DIR ${PROJECT_SOURCE_DIR}/models/gesture-detector)
 file(READ ${DIVER_COMPACT_DIR}/model.textproto DIVER_COMPACT_DESCRIPTION)
 file(READ ${GESTURE_CNN_DIR}/model.textproto GESTURE_CNN_DESCRIPTION)
+file(READ ${GESTURE_DETECTOR_DIR}/model.textproto GESTURE_DETECTOR_DESCRIPTION)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
-  ${DIVER_COMPACT_DIR}/model.textproto ${GESTURE_CNN_DIR}/model.textproto)
+  ${DIVER_COMPACT_DIR}/model.textproto ${GESTURE_CNN_DIR}/model.textproto
+  ${GESTURE_DETECTOR_DIR}/model.textproto)
 configure_file(builtin_models.cc.in ${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc @ONLY)
 set_source_files_properties(${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc
-  PROPERTIES OBJECT_DEPENDS "${DIVER_COMPACT_DIR}/model.onnx;${GESTURE_CNN_DIR}/model.onnx")
+  PROPERTIES OBJECT_DEPENDS "${DIVER_COMPACT_DIR}/model.onnx;${GESTURE_CNN_DIR}/model.onnx;${GESTURE_DETECTOR_DIR}/model.onnx")
 
 # The reference hand outlines of the region selector (hand_regions.h).
 set(HAND_CONTOURS_FILE ${PROJECT_SOURCE_DIR}/models/hand-contours/bank.yml)

@@ -24,6 +24,10 @@ inline constexpr absl::string_view kDefaultDiverModel = "diver-compact";
 // CNN of models/gesture-cnn, the ten gestures in gestures.md's order.
 inline constexpr absl::string_view kDefaultGestureModel = "gesture-cnn";
 
+// The built-in end-to-end gesture detector (pipeline B,
+// DetectorGestureRecognizer): the centre grid of models/gesture-detector.
+inline constexpr absl::string_view kDefaultGestureDetector = "gesture-detector";
+
 // Names of the built-in models, sorted.
 std::vector<std::string> BuiltinModelNames();
 

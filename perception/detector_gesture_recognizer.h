@@ -25,10 +25,6 @@
 
 namespace diverlink::perception {
 
-// The name of pipeline B's built-in model (LoadBuiltinDetectorModel), in a
-// build that ships one (BuiltinModelNames() lists it).
-inline constexpr char kBuiltinGestureDetector[] = "gesture-detector";
-
 struct DetectorGestureOptions {
   // Two hands of one class must have centres this share of the image width
   // apart (gestures.md; the same rule as pipeline A's).

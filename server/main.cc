@@ -58,7 +58,7 @@ ABSL_FLAG(std::string, gesture_model, "",
 ABSL_FLAG(std::string, gesture_detector, "",
           "End-to-end gesture detector description (pipeline B, "
           "detector_model.proto, gesture class names); empty: the built-in "
-          "one, if any.");
+          "models/gesture-detector.");
 ABSL_FLAG(std::vector<std::string>, hand_colours,
           std::vector<std::string>({"skin-air", "skin-water"}),
           "Hand colour presets of sessions that name none, comma-separated "

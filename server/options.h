@@ -42,8 +42,8 @@ struct ServerOptions {
   // A crop-classifier description; empty: the built-in gesture CNN.
   std::string gesture_model;
   std::vector<std::string> hand_colours = {"skin-air", "skin-water"};
-  // A gesture detector description (pipeline B); empty: the built-in one,
-  // if any.
+  // A gesture detector description (pipeline B); empty: the built-in
+  // models/gesture-detector.
   std::string gesture_detector;
 };
 

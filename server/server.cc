@@ -125,17 +125,12 @@ absl::StatusOr<SessionDefaults> LoadSessionDefaults(
   }
   d.gesture_model = *std::move(gesture_model);
   d.contour_bank = *std::move(bank);
-  // Pipeline B: the setting's model, else the built-in one if this build
-  // has one, else none (sessions asking for it are refused).
-  const std::vector<std::string> builtin = perception::BuiltinModelNames();
-  const bool builtin_detector =
-      std::find(builtin.begin(), builtin.end(),
-                perception::kBuiltinGestureDetector) != builtin.end();
-  if (!options.gesture_detector.empty() || builtin_detector) {
+  // Pipeline B: the setting's model, else the built-in one.
+  {
     auto detector =
         options.gesture_detector.empty()
             ? perception::LoadBuiltinDetectorModel(
-                  perception::kBuiltinGestureDetector)
+                  perception::kDefaultGestureDetector)
             : perception::LoadDetectorModel(options.gesture_detector);
     if (detector.ok()) {
       // Refused at start, once, rather than by every session.

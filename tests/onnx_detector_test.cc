@@ -73,6 +73,20 @@ TEST(OnnxDetectorTest, ShippedModelMatchesPyTorch) {
       1e-4);
 }
 
+// Pipeline B's shipped gesture detector (train_diver.py --classes=gestures),
+// compiled in unchanged.
+TEST(OnnxDetectorTest, ShippedGestureDetectorMatchesPyTorch) {
+  const std::string dir = DIVERLINK_SOURCE_DIR "/models/gesture-detector";
+  EXPECT_LE(MaxDifferenceFromReference(dir), 1e-4);
+  auto builtin = LoadBuiltinDetectorModel(kDefaultGestureDetector);
+  ASSERT_TRUE(builtin.ok()) << builtin.status();
+  auto files = LoadDetectorModel(dir + "/model.textproto");
+  ASSERT_TRUE(files.ok()) << files.status();
+  EXPECT_EQ((*builtin)->onnx, (*files)->onnx);
+  EXPECT_EQ((*builtin)->description.DebugString(),
+            (*files)->description.DebugString());
+}
+
 // The smoke run's exports, one per architecture, and the SSD and YOLO
 // layout examples of training/export_layout_examples.py (training_test
 // writes them first: CTest orders the two by a fixture).

@@ -454,11 +454,10 @@ TEST_F(ServerTest, OpenErrorsAreClear) {
   }
   {
     v1::OpenSession o;
-    o.mutable_pipelines()->set_gesture_recognizer(
-        v1::GESTURE_RECOGNIZER_DETECTOR);
+    o.mutable_pipelines()->set_marker_mode(v1::MARKER_MODE_MARKERS_ONLY);
     cases.push_back({"unavailable pipeline", o,
                      absl::StatusCode::kUnimplemented,
-                     "GESTURE_RECOGNIZER_DETECTOR"});
+                     "MARKER_MODE_MARKERS_ONLY"});
   }
   {
     v1::OpenSession o;
@@ -868,6 +867,32 @@ TEST_F(ServerTest, DefaultSessionReportsTheSignersHandsAndDecodesTheirToken) {
   EXPECT_GE(found_on_them, labelled_hands / 2)
       << "hands reported on the diver's hand of that side";
   EXPECT_GE(accepted, 1) << "the recognised tokens reach the decoder";
+}
+
+// Pipeline B with the built-in models/gesture-detector: a session asking
+// for it opens and reads a signer's hands, reported as the detector's.
+TEST_F(ServerTest, BuiltinGestureDetectorReadsASignersHands) {
+  auto simulation = sim::Simulation::Create(PoolSigner(20));
+  ASSERT_TRUE(simulation.ok()) << simulation.status();
+  sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
+  v1::OpenSession open;
+  open.set_session_id("builtin-pipeline-b");
+  open.mutable_pipelines()->set_gesture_recognizer(
+      v1::GESTURE_RECOGNIZER_DETECTOR);
+  auto stream = SessionStream::Open(*stub_, open, absl::Seconds(60));
+  ASSERT_TRUE(stream.ok()) << stream.status();
+  int hands = 0;
+  for (int f = 0; f < simulation->frames(); ++f) {
+    auto r = (*stream)->Send(
+        JpegFrame(renderer.Render(simulation->At(f), f, nullptr), f));
+    ASSERT_TRUE(r.ok()) << r.status();
+    ASSERT_EQ(r->status().code(), 0) << r->status().message();
+    for (const v1::HandDetection& h : r->hands()) {
+      EXPECT_EQ(h.source(), v1::DETECTION_SOURCE_DETECTOR);
+      ++hands;
+    }
+  }
+  EXPECT_GT(hands, 0) << "no hand in " << simulation->frames() << " frames";
 }
 
 TEST_F(ServerTest, AnalyzeImageFindsTheDiverInOneFrame) {
