@@ -162,7 +162,8 @@ TEST(OnnxClassifierTest, ShippedModelIsCompiledInUnchanged) {
       ::testing::ElementsAre("zero", "one", "two", "three", "four", "five",
                              "left", "right", "pic", "ok"));
   EXPECT_THAT(BuiltinModelNames(),
-              ::testing::ElementsAre("diver-compact", "gesture-cnn"));
+              ::testing::ElementsAre("diver-compact", "gesture-cnn",
+                                     "gesture-detector"));
 }
 
 TEST(OnnxClassifierTest, SmokeExportMatchesPyTorch) {
