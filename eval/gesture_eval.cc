@@ -78,12 +78,9 @@ float Iou(const cv::Rect2f& a, const cv::Rect2f& b) {
 
 // Whether the region pipeline's selector proposed a region on `hand` (IoU
 // >= 0.5): where pipeline A loses a hand before the CNN sees it.
-bool RegionOnHand(const perception::GestureRecognizer& recognizer,
+bool RegionOnHand(const perception::RegionGestureRecognizer& recognizer,
                   const cv::Rect& hand) {
-  const auto* region =
-      dynamic_cast<const perception::RegionGestureRecognizer*>(&recognizer);
-  if (region == nullptr) return false;
-  for (const perception::HandRegion& r : region->last_regions()) {
+  for (const perception::HandRegion& r : recognizer.last_regions()) {
     if (Iou(r.box, cv::Rect2f(hand)) >= 0.5f) return true;
   }
   return false;
@@ -237,6 +234,7 @@ absl::Status RunGestureEval(const GestureEvalOptions& options,
   Confusion confusion;
   std::map<std::string, Confusion> by_preset;
   int64_t token_frames = 0, tokens_right = 0, hands_with_region = 0;
+  bool region_pipeline = false;
   for (int e = 0; e < options.episodes; ++e) {
     auto scenario = sim::EpisodeScenario(
         sim::EpisodeKind::kSigner, options.split, e, options.frames, 640, 480);
@@ -256,7 +254,11 @@ absl::Status RunGestureEval(const GestureEvalOptions& options,
             HandOnSide(f.hands, h.right_hand ? perception::HandSide::kRight
                                              : perception::HandSide::kLeft);
         confusion.Add(h.gesture, found);
-        hands_with_region += RegionOnHand(f.recognizer, h.box);
+        const auto* region =
+            dynamic_cast<const perception::RegionGestureRecognizer*>(
+                &f.recognizer);
+        region_pipeline = region != nullptr;
+        hands_with_region += region != nullptr && RegionOnHand(*region, h.box);
         by_preset[preset].Add(h.gesture, found);
         both_right = both_right && found == h.gesture;
         ++counted;
@@ -288,14 +290,19 @@ absl::Status RunGestureEval(const GestureEvalOptions& options,
   }
   std::fprintf(out,
                "Whole tokens (both hands right): %lld / %lld frames "
-               "(%.2f %%).\nHands with a selected region on them (IoU >= "
-               "0.5; region pipeline): %lld / %lld (%.2f %%).\n\n",
+               "(%.2f %%).\n",
                static_cast<long long>(tokens_right),
                static_cast<long long>(token_frames),
-               Pct(tokens_right, token_frames),
-               static_cast<long long>(hands_with_region),
-               static_cast<long long>(confusion.Total()),
-               Pct(hands_with_region, confusion.Total()));
+               Pct(tokens_right, token_frames));
+  if (region_pipeline) {
+    std::fprintf(out,
+                 "Hands with a selected region on them (IoU >= 0.5): %lld / "
+                 "%lld (%.2f %%).\n",
+                 static_cast<long long>(hands_with_region),
+                 static_cast<long long>(confusion.Total()),
+                 Pct(hands_with_region, confusion.Total()));
+  }
+  std::fprintf(out, "\n");
 
   // Instruction videos.
   int correct = 0, gestures = 0, gestures_right = 0;
