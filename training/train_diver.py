@@ -379,6 +379,8 @@ def main():
                     help="default: 1e-3 RMSProp for paper (the paper's), 2e-3 Adam for compact")
     ap.add_argument("--max_steps", type=int, default=0, help="stop after this many steps (smoke runs)")
     ap.add_argument("--max_samples", type=int, default=0, help="use only the first N samples of each set")
+    ap.add_argument("--init", default="",
+                    help="start from this state dict (weights.pt of an earlier run, same architecture)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no_weights", action="store_true",
@@ -401,6 +403,8 @@ def main():
         if input_size and (len(input_size) != 2 or any(v <= 0 or v % 16 for v in input_size)):
             raise SystemExit(f"--input={args.input}: want WxH, multiples of 16")
         model = models.CompactNet(len(classes), input_size)
+    if args.init:
+        model.load_state_dict(torch.load(args.init, map_location="cpu"))
     size = model.input_size
 
     train, val = load_samples(args.train, read_sim), load_samples(args.val, read_sim)
