@@ -160,14 +160,16 @@ class ServerTest : public ::testing::Test {
     std::unique_ptr<grpc::ClientReader<v1::WatchSessionResponse>> reader;
     v1::WatchSessionResponse first;
   };
-  Watch StartWatch(const std::string& id) {
+  // A watch on `stub` (default: the fixture's channel).
+  Watch StartWatch(const std::string& id, v1::DiverLink::Stub* stub = nullptr) {
+    if (stub == nullptr) stub = stub_.get();
     Watch w;
     w.context = std::make_unique<grpc::ClientContext>();
     w.context->set_deadline(
         absl::ToChronoTime(absl::Now() + absl::Seconds(60)));
     v1::WatchSessionRequest req;
     req.set_name("sessions/" + id);
-    w.reader = stub_->WatchSession(w.context.get(), req);
+    w.reader = stub->WatchSession(w.context.get(), req);
     EXPECT_TRUE(w.reader->Read(&w.first)) << "watch of " << id;
     return w;
   }
@@ -584,7 +586,15 @@ TEST_F(ServerTest, WatchMirrorsTheSessionsResults) {
 TEST_F(ServerTest, SlowWatcherLosesResultsAndIsToldButNeverSlowsTheRobot) {
   auto stream = Open("slow-watch", 3);
   ASSERT_NE(stream, nullptr);
-  Watch watching = StartWatch("slow-watch");
+  // The watcher's own channel with a small, fixed receive window: gRPC's
+  // bandwidth probing would otherwise grow it until every result fits and
+  // nothing needs dropping.
+  grpc::ChannelArguments args;
+  args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  args.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, 16 * 1024);
+  auto watch_stub = v1::DiverLink::NewStub(grpc::CreateCustomChannel(
+      server_->address(), grpc::InsecureChannelCredentials(), args));
+  Watch watching = StartWatch("slow-watch", watch_stub.get());
   auto& watch = watching.reader;
 
   // The watcher reads nothing while the robot streams, so its transport
