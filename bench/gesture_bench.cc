@@ -49,11 +49,8 @@ const std::vector<uchar>& Jpeg() {
 
 perception::RegionGestureOptions Options() {
   perception::RegionGestureOptions options;
-  for (const char* preset : {"skin-air", "skin-water"}) {
-    auto ranges = perception::HandColourPreset(preset);
-    options.regions.colours.insert(options.regions.colours.end(),
-                                   ranges->begin(), ranges->end());
-  }
+  options.regions.colours = *perception::HandColourPresets(
+      std::vector<std::string>{"skin-air", "skin-water"});
   return options;
 }
 

@@ -134,13 +134,11 @@ absl::StatusOr<diverlink::eval::RecognizerFactory> RegionRecognizers() {
   auto bank = perception::BuiltinContourBank();
   if (!bank.ok()) return bank.status();
   perception::RegionGestureOptions options;
-  for (absl::string_view name :
-       absl::StrSplit(absl::GetFlag(FLAGS_hand_colours), ',')) {
-    auto ranges = perception::HandColourPreset(name);
-    if (!ranges.ok()) return ranges.status();
-    options.regions.colours.insert(options.regions.colours.end(),
-                                   ranges->begin(), ranges->end());
-  }
+  const std::vector<std::string> names =
+      absl::StrSplit(absl::GetFlag(FLAGS_hand_colours), ',');
+  auto colours = perception::HandColourPresets(names);
+  if (!colours.ok()) return colours.status();
+  options.regions.colours = *std::move(colours);
   return diverlink::eval::RecognizerFactory(
       [options, model = *model, bank = *bank]()
           -> absl::StatusOr<std::unique_ptr<perception::GestureRecognizer>> {

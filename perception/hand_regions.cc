@@ -129,6 +129,17 @@ absl::StatusOr<std::vector<HandColourRange>> HandColourPreset(
       "\" (known: ", absl::StrJoin(HandColourPresetNames(), ", "), ")"));
 }
 
+absl::StatusOr<std::vector<HandColourRange>> HandColourPresets(
+    absl::Span<const std::string> names) {
+  std::vector<HandColourRange> ranges;
+  for (const std::string& name : names) {
+    auto preset = HandColourPreset(name);
+    if (!preset.ok()) return preset.status();
+    ranges.insert(ranges.end(), preset->begin(), preset->end());
+  }
+  return ranges;
+}
+
 std::vector<std::string> HandColourPresetNames() {
   std::vector<std::string> names;
   for (const NamedPreset& p : Presets()) names.emplace_back(p.name);

@@ -27,6 +27,7 @@
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 #include "absl/time/time.h"
+#include "absl/types/span.h"
 #include "fsm/grammar.h"
 #include "opencv2/core.hpp"
 
@@ -49,6 +50,10 @@ struct HandColourRange {
 absl::StatusOr<std::vector<HandColourRange>> HandColourPreset(
     absl::string_view name);
 std::vector<std::string> HandColourPresetNames();
+// The union of the named presets' ranges, in order; the first unknown name
+// fails as HandColourPreset does.
+absl::StatusOr<std::vector<HandColourRange>> HandColourPresets(
+    absl::Span<const std::string> names);
 
 // Reference hand outlines, one or more per gesture, to tell hands from
 // other regions of hand colour (faces, fins, the sea floor). Matching uses

@@ -119,10 +119,9 @@ absl::Status ValidateOptions(const ServerOptions& o) {
   if (o.perception_threads < 1 || o.perception_threads > 64)
     return bad("perception_threads: must be 1-64");
   if (o.hand_colours.empty()) return bad("hand_colours: name at least one");
-  for (const std::string& name : o.hand_colours) {
-    if (absl::Status s = perception::HandColourPreset(name).status(); !s.ok())
-      return bad(absl::StrCat("hand_colours: ", s.message()));
-  }
+  if (absl::Status s = perception::HandColourPresets(o.hand_colours).status();
+      !s.ok())
+    return bad(absl::StrCat("hand_colours: ", s.message()));
   if (o.shutdown_grace < absl::ZeroDuration())
     return bad("shutdown_grace: must be >= 0");
   return absl::OkStatus();

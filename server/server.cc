@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <functional>
 #include <utility>
 
 #include "absl/strings/match.h"
@@ -50,6 +51,30 @@ std::string WithPort(const std::string& address, int port) {
   return absl::StrCat(address.substr(0, colon), ":", port);
 }
 
+using LoadedModel = std::shared_ptr<const perception::LoadedDetectorModel>;
+
+// The model a setting names (a description's path), else the built-in
+// `builtin`. `check` is its consumer's Create, run here once so that a model
+// of the wrong kind stops the server rather than every session. Errors name
+// the setting.
+absl::StatusOr<LoadedModel> LoadModelSetting(
+    absl::string_view setting, const std::string& path,
+    absl::string_view builtin,
+    const std::function<absl::Status(const LoadedModel&)>& check) {
+  auto model = path.empty() ? perception::LoadBuiltinDetectorModel(builtin)
+                            : perception::LoadDetectorModel(path);
+  if (!model.ok()) {
+    return absl::Status(
+        model.status().code(),
+        absl::StrCat("setting ", setting, ": ", model.status().message()));
+  }
+  if (absl::Status s = check(*model); !s.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("setting ", setting, ": ", s.message()));
+  }
+  return model;
+}
+
 }  // namespace
 
 absl::StatusOr<SessionDefaults> LoadSessionDefaults(
@@ -78,75 +103,42 @@ absl::StatusOr<SessionDefaults> LoadSessionDefaults(
   d.image_limits.max_height = options.max_image_height;
   d.max_watchers = options.max_watchers_per_session;
   d.watch_queue_size = options.watch_queue_size;
-  auto model =
-      options.diver_model.empty()
-          ? perception::LoadBuiltinDetectorModel(perception::kDefaultDiverModel)
-          : perception::LoadDetectorModel(options.diver_model);
-  if (!model.ok()) {
-    return absl::Status(
-        model.status().code(),
-        absl::StrCat("setting diver_model: ", model.status().message()));
-  }
-  // Checked here, once, so that a model that is not a diver detector stops
-  // the server rather than every session.
-  if (auto probe = perception::OnnxDetector::Create(*model); !probe.ok()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("setting diver_model: ", probe.status().message()));
-  }
-  d.diver_model = *std::move(model);
-  auto gesture_model =
-      options.gesture_model.empty()
-          ? perception::LoadBuiltinDetectorModel(
-                perception::kDefaultGestureModel)
-          : perception::LoadDetectorModel(options.gesture_model);
-  if (!gesture_model.ok()) {
-    return absl::Status(gesture_model.status().code(),
-                        absl::StrCat("setting gesture_model: ",
-                                     gesture_model.status().message()));
-  }
+  auto diver_model = LoadModelSetting(
+      "diver_model", options.diver_model, perception::kDefaultDiverModel,
+      [](const LoadedModel& m) {
+        return perception::OnnxDetector::Create(m).status();
+      });
+  if (!diver_model.ok()) return diver_model.status();
+  d.diver_model = *std::move(diver_model);
+
   auto bank = perception::BuiltinContourBank();
   if (!bank.ok()) return bank.status();
-  for (const std::string& name : options.hand_colours) {
-    auto ranges = perception::HandColourPreset(name);
-    if (!ranges.ok()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("setting hand_colours: ", ranges.status().message()));
-    }
-    d.gestures.regions.colours.insert(d.gestures.regions.colours.end(),
-                                      ranges->begin(), ranges->end());
-  }
-  // Checked here, once, so that a model that is not a gesture classifier
-  // stops the server rather than every session.
-  if (auto probe = perception::RegionGestureRecognizer::Create(
-          d.gestures, *bank, *gesture_model);
-      !probe.ok()) {
+  auto colours = perception::HandColourPresets(options.hand_colours);
+  if (!colours.ok()) {
     return absl::InvalidArgumentError(
-        absl::StrCat("setting gesture_model: ", probe.status().message()));
+        absl::StrCat("setting hand_colours: ", colours.status().message()));
   }
+  d.gestures.regions.colours = *std::move(colours);
+  auto gesture_model = LoadModelSetting(
+      "gesture_model", options.gesture_model, perception::kDefaultGestureModel,
+      [&](const LoadedModel& m) {
+        return perception::RegionGestureRecognizer::Create(d.gestures, *bank, m)
+            .status();
+      });
+  if (!gesture_model.ok()) return gesture_model.status();
   d.gesture_model = *std::move(gesture_model);
   d.contour_bank = *std::move(bank);
+
   // Pipeline B: the setting's model, else the built-in one.
-  {
-    auto detector =
-        options.gesture_detector.empty()
-            ? perception::LoadBuiltinDetectorModel(
-                  perception::kDefaultGestureDetector)
-            : perception::LoadDetectorModel(options.gesture_detector);
-    if (detector.ok()) {
-      // Refused at start, once, rather than by every session.
-      if (auto probe = perception::DetectorGestureRecognizer::Create(
-              d.gesture_detection, *detector);
-          !probe.ok()) {
-        detector = probe.status();
-      }
-    }
-    if (!detector.ok()) {
-      return absl::Status(detector.status().code(),
-                          absl::StrCat("setting gesture_detector: ",
-                                       detector.status().message()));
-    }
-    d.gesture_detector = *std::move(detector);
-  }
+  auto gesture_detector = LoadModelSetting(
+      "gesture_detector", options.gesture_detector,
+      perception::kDefaultGestureDetector, [&](const LoadedModel& m) {
+        return perception::DetectorGestureRecognizer::Create(
+                   d.gesture_detection, m)
+            .status();
+      });
+  if (!gesture_detector.ok()) return gesture_detector.status();
+  d.gesture_detector = *std::move(gesture_detector);
   return d;
 }
 

@@ -123,16 +123,13 @@ absl::StatusOr<perception::RegionGestureOptions> GestureOptionsFrom(
     const v1::GestureOptions& o, const SessionDefaults& defaults) {
   perception::RegionGestureOptions options = defaults.gestures;
   if (o.hand_colours_size() > 0) {
-    options.regions.colours.clear();
-    for (const std::string& name : o.hand_colours()) {
-      auto ranges = perception::HandColourPreset(name);
-      if (!ranges.ok()) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            "pipelines.gestures.hand_colours: ", ranges.status().message()));
-      }
-      options.regions.colours.insert(options.regions.colours.end(),
-                                     ranges->begin(), ranges->end());
+    auto ranges = perception::HandColourPresets(std::vector<std::string>(
+        o.hand_colours().begin(), o.hand_colours().end()));
+    if (!ranges.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "pipelines.gestures.hand_colours: ", ranges.status().message()));
     }
+    options.regions.colours = *std::move(ranges);
   }
   if (o.min_confidence() < 0 || o.min_confidence() > 1) {
     return absl::InvalidArgumentError(
