@@ -26,21 +26,35 @@ class FirstErrorCollector : public google::protobuf::io::ErrorCollector {
   std::string error_;
 };
 
+absl::Status Read(absl::string_view text, absl::string_view source,
+                  google::protobuf::Message& message, bool merge,
+                  google::protobuf::TextFormat::ParseInfoTree* locations) {
+  FirstErrorCollector errors;
+  google::protobuf::TextFormat::Parser parser;
+  parser.RecordErrorsTo(&errors);
+  if (locations) parser.WriteLocationsTo(locations);
+  const std::string input(text);
+  const bool ok = merge ? parser.MergeFromString(input, &message)
+                        : parser.ParseFromString(input, &message);
+  if (!ok) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(source, ":", errors.error()));
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::Status ParseTextProto(
     absl::string_view text, absl::string_view source,
     google::protobuf::Message& message,
     google::protobuf::TextFormat::ParseInfoTree* locations) {
-  FirstErrorCollector errors;
-  google::protobuf::TextFormat::Parser parser;
-  parser.RecordErrorsTo(&errors);
-  if (locations) parser.WriteLocationsTo(locations);
-  if (!parser.ParseFromString(std::string(text), &message)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(source, ":", errors.error()));
-  }
-  return absl::OkStatus();
+  return Read(text, source, message, /*merge=*/false, locations);
+}
+
+absl::Status MergeTextProto(absl::string_view text, absl::string_view source,
+                            google::protobuf::Message& message) {
+  return Read(text, source, message, /*merge=*/true, nullptr);
 }
 
 absl::Status ReadTextFile(const std::string& path, std::string& text) {

@@ -24,6 +24,11 @@ absl::Status ParseTextProto(
     google::protobuf::Message& message,
     google::protobuf::TextFormat::ParseInfoTree* locations = nullptr);
 
+// As ParseTextProto, but on top of what `message` holds: a field the text
+// sets replaces the one there, a repeated field's entries are appended.
+absl::Status MergeTextProto(absl::string_view text, absl::string_view source,
+                            google::protobuf::Message& message);
+
 // Reads `path` into `text`. NOT_FOUND naming the path when it cannot be read.
 absl::Status ReadTextFile(const std::string& path, std::string& text);
 
