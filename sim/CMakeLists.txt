@@ -3,7 +3,7 @@
 diverlink_proto_library(diverlink_sim_proto PROTOS sim/scenario.proto PROTO_ROOT ${PROJECT_SOURCE_DIR})
 
 add_library(diverlink_sim STATIC
-  actors.cc camera.cc dataset.cc hand.cc renderer.cc simulation.cc texture.cc truth_json.cc water.cc
+  actors.cc aqua.cc camera.cc dataset.cc hand.cc renderer.cc simulation.cc texture.cc truth_json.cc water.cc
   world.cc)
 target_include_directories(diverlink_sim PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_sim

@@ -137,6 +137,11 @@ absl::StatusOr<Simulation> Simulation::Create(const Scenario& in) {
     for (int i = 0; i < seconds; ++i) p.walk.push_back(uniform(-0.5f, 0.5f));
     s.swimmers_.push_back(std::move(p));
   }
+  // Set after the signers' scripts are made (scripts_ order).
+  std::vector<int> signing_swimmers;
+  for (int i = 0; i < sc.swimmer_size(); ++i) {
+    if (sc.swimmer(i).has_signs()) signing_swimmers.push_back(i);
+  }
   for (const Signer& si : sc.signer()) {
     auto tokens = InstructionTokens(si.instruction());
     if (!tokens.ok()) return tokens.status();
@@ -168,6 +173,31 @@ absl::StatusOr<Simulation> Simulation::Create(const Scenario& in) {
     }
     s.scripts_.push_back(std::move(script));
     s.signers_.push_back(std::move(p));
+  }
+  for (int i : signing_swimmers) {
+    const SwimmerSigns& signs = sc.swimmer(i).signs();
+    auto tokens = InstructionTokens(signs.instruction());
+    if (!tokens.ok()) return tokens.status();
+    if (signs.after_s() < 0 || signs.turn_s() < 0) {
+      return absl::InvalidArgumentError(
+          "swimmer.signs: after_s and turn_s must not be negative");
+    }
+    SwimmerPlan& p = s.swimmers_[static_cast<size_t>(i)];
+    p.stop_s = signs.after_s();
+    p.turn_s = signs.turn_s() > 0 ? signs.turn_s() : 3.0f;
+    p.approach_m = std::max(0.0f, signs.approach_m());
+    p.jitter = signs.jitter() > 0 ? signs.jitter() : 0.3f;
+    p.script = static_cast<int>(s.scripts_.size());
+    const int hold = signs.hold_frames() > 0 ? signs.hold_frames() : 12;
+    const int gap =
+        signs.transition_frames() > 0 ? signs.transition_frames() : 4;
+    int frame = static_cast<int>(std::ceil((*p.stop_s + p.turn_s) * sc.fps()));
+    std::vector<ScriptedToken> script;
+    for (const auto& [name, pair] : *tokens) {
+      script.push_back({name, pair, frame, frame + hold - 1});
+      frame += hold + gap;
+    }
+    s.scripts_.push_back(std::move(script));
   }
   for (const RobotSpec& r : sc.robot()) {
     Robot robot;
@@ -205,43 +235,104 @@ absl::StatusOr<Simulation> Simulation::Create(const Scenario& in) {
   return s;
 }
 
-WorldState Simulation::At(int frame) const {
+void Simulation::Swim(const SwimmerPlan& p, float seconds, Eigen::Vector3f& pos,
+                      float& heading) {
+  // Integrate the heading over time per path kind.
+  heading = p.heading;
+  pos = p.start;
+  const int steps = std::max(1, static_cast<int>(seconds * 10));
+  const float dt = seconds / static_cast<float>(steps);
+  for (int i = 0; i < steps; ++i) {
+    const float ti = (static_cast<float>(i) + 0.5f) * dt;
+    float rate = 0;
+    switch (p.path) {
+      case PATH_S_CURVE:
+        rate = p.curve_rate * 2.0f * std::cos(0.5f * ti);
+        break;
+      case PATH_TURNING:
+        rate = p.curve_rate;
+        break;
+      case PATH_RANDOM_WALK:
+        rate = p.walk[std::min(p.walk.size() - 1, static_cast<size_t>(ti))];
+        break;
+      default:
+        break;
+    }
+    heading += rate * dt;
+    pos += p.speed * dt *
+           Eigen::Vector3f(-std::sin(heading), std::cos(heading), 0);
+  }
+}
+
+bool Simulation::Sign(const std::vector<ScriptedToken>& script, int frame,
+                      float jitter, uint64_t seed, Diver& d) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<float> u(-1, 1);
+  d.hand_roll = jitter * 0.35f * u(rng);
+  d.hand_yaw = jitter * 0.5f * u(rng);
+  d.transition = true;
+  for (const ScriptedToken& tok : script) {
+    if (frame >= tok.first_frame && frame <= tok.last_frame) {
+      d.left_gesture = tok.pair.left;
+      d.right_gesture = tok.pair.right;
+      d.transition = false;
+      return true;
+    }
+  }
+  // Between tokens the hands move through random shapes or drop.
+  if (u(rng) > 0.0f) {
+    d.left_gesture = static_cast<fsm::Gesture>(
+        std::uniform_int_distribution<int>(0, 9)(rng));
+    d.right_gesture = static_cast<fsm::Gesture>(
+        std::uniform_int_distribution<int>(0, 9)(rng));
+    d.hand_roll *= 3.0f;
+  }
+  return script.empty() || frame <= script.back().last_frame;
+}
+
+WorldState Simulation::At(int frame, const CameraPose& camera) const {
   WorldState w;
   const double t = frame / scenario_.fps();
   const float tf = static_cast<float>(t);
   w.time_s = t;
-  w.camera = camera_;
-  for (const SwimmerPlan& p : swimmers_) {
+  w.camera = camera;
+  for (size_t i = 0; i < swimmers_.size(); ++i) {
+    const SwimmerPlan& p = swimmers_[i];
     Diver d = p.diver;
-    // Integrate the heading over time in closed form per path kind.
-    float heading = p.heading;
-    Eigen::Vector3f pos = p.start;
-    const int steps = std::max(1, static_cast<int>(tf * 10));
-    const float dt = tf / static_cast<float>(steps);
-    for (int i = 0; i < steps; ++i) {
-      const float ti = (static_cast<float>(i) + 0.5f) * dt;
-      float rate = 0;
-      switch (p.path) {
-        case PATH_S_CURVE:
-          rate = p.curve_rate * 2.0f * std::cos(0.5f * ti);
-          break;
-        case PATH_TURNING:
-          rate = p.curve_rate;
-          break;
-        case PATH_RANDOM_WALK:
-          rate = p.walk[std::min(p.walk.size() - 1, static_cast<size_t>(ti))];
-          break;
-        default:
-          break;
-      }
-      heading += rate * dt;
-      pos += p.speed * dt *
-             Eigen::Vector3f(-std::sin(heading), std::cos(heading), 0);
-    }
-    d.hip = pos;
-    d.heading = heading;
+    Swim(p, p.stop_s ? std::min(tf, *p.stop_s) : tf, d.hip, d.heading);
     d.kick_phase =
         p.diver.kick_phase + 2.0f * static_cast<float>(M_PI) * d.kick_hz * tf;
+    if (p.stop_s && tf > *p.stop_s) {
+      // Turn to face the camera and rise upright, then sign, sculling
+      // gently in place.
+      const float turned = std::min(1.0f, (tf - *p.stop_s) / p.turn_s);
+      const float ease = turned * turned * (3 - 2 * turned);
+      if (p.approach_m > 0) {
+        Eigen::Vector3f across = camera.position - d.hip;
+        across.z() = 0;
+        const float distance = across.norm();
+        if (distance > p.approach_m) {
+          d.hip += ease * (distance - p.approach_m) / distance * across;
+        }
+      }
+      const Eigen::Vector3f to_camera = camera.position - d.hip;
+      const float facing = std::atan2(-to_camera.x(), to_camera.y());
+      const float turn =
+          std::remainder(facing - d.heading, 2.0f * static_cast<float>(M_PI));
+      d.heading += ease * turn;
+      d.pitch = ease * static_cast<float>(M_PI) / 2;
+      d.kick_amplitude += ease * (0.08f - d.kick_amplitude);
+      d.hip += Eigen::Vector3f(0.05f * std::sin(0.7f * tf), 0,
+                               0.04f * std::sin(0.5f * tf + 1));
+      if (turned >= 1 &&
+          !Sign(scripts_[static_cast<size_t>(p.script)], frame, p.jitter,
+                scenario_.seed() * 37 + static_cast<uint64_t>(frame) * 11 + i,
+                d)) {
+        d.left_gesture.reset();  // Done signing: arms relaxed.
+        d.right_gesture.reset();
+        d.transition = false;
+      }
+    }
     w.divers.push_back(d);
   }
   for (size_t i = 0; i < signers_.size(); ++i) {
@@ -251,30 +342,8 @@ WorldState Simulation::At(int frame) const {
     // Slow sway and hand jitter, deterministic in the frame.
     d.hip += Eigen::Vector3f(0.05f * std::sin(0.7f * tf), 0,
                              0.04f * std::sin(0.5f * tf + 1));
-    std::mt19937_64 rng(scenario_.seed() * 31 +
-                        static_cast<uint64_t>(frame) * 7 + i);
-    std::uniform_real_distribution<float> u(-1, 1);
-    d.hand_roll = p.jitter * 0.35f * u(rng);
-    d.hand_yaw = p.jitter * 0.5f * u(rng);
-    d.transition = true;
-    for (const ScriptedToken& tok : scripts_[i]) {
-      if (frame >= tok.first_frame && frame <= tok.last_frame) {
-        d.left_gesture = tok.pair.left;
-        d.right_gesture = tok.pair.right;
-        d.transition = false;
-        break;
-      }
-    }
-    if (d.transition) {
-      // Between tokens the hands move through random shapes or drop.
-      if (u(rng) > 0.0f) {
-        d.left_gesture = static_cast<fsm::Gesture>(
-            std::uniform_int_distribution<int>(0, 9)(rng));
-        d.right_gesture = static_cast<fsm::Gesture>(
-            std::uniform_int_distribution<int>(0, 9)(rng));
-        d.hand_roll *= 3.0f;
-      }
-    }
+    Sign(scripts_[i], frame, p.jitter,
+         scenario_.seed() * 31 + static_cast<uint64_t>(frame) * 7 + i, d);
     w.divers.push_back(d);
   }
   for (size_t i = 0; i < robots_.size(); ++i) {

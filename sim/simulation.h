@@ -50,12 +50,19 @@ class Simulation {
   const Intrinsics& intrinsics() const { return k_; }
   int frames() const { return scenario_.frames(); }
   double fps() const { return scenario_.fps(); }
-  // Each signer's script (one vector per signer).
+  // Each signing diver's script: one vector per signer, then one per
+  // swimmer that signs after swimming, in scenario order.
   const std::vector<std::vector<ScriptedToken>>& scripts() const {
     return scripts_;
   }
 
-  WorldState At(int frame) const;
+  // The world at `frame` seen by the scenario's fixed camera.
+  WorldState At(int frame) const { return At(frame, camera_); }
+  // The world at `frame` seen by a camera that moves (a robot's): signing
+  // divers face it. Deterministic in the frame and the camera.
+  WorldState At(int frame, const CameraPose& camera) const;
+  // The scenario's own camera.
+  const CameraPose& camera() const { return camera_; }
 
  private:
   struct SwimmerPlan {
@@ -65,7 +72,23 @@ class Simulation {
     Path path;
     float curve_rate;         // S-curve and turning.
     std::vector<float> walk;  // Random-walk heading changes per second.
+    // Swimmers that sign afterwards: when they stop, how long they turn,
+    // their script's index in scripts_ and their pose jitter.
+    std::optional<float> stop_s;
+    float turn_s = 3;
+    float approach_m = 0;
+    int script = -1;
+    float jitter = 0.3f;
   };
+
+  // Position and heading of a swimmer after `seconds` of swimming.
+  static void Swim(const SwimmerPlan& p, float seconds, Eigen::Vector3f& pos,
+                   float& heading);
+  // The hands of signing diver `d` at `frame` from `script`, with jitter
+  // drawn from `seed`; between tokens they move through random shapes.
+  // Returns false after the script's last token (arms relaxed then).
+  static bool Sign(const std::vector<ScriptedToken>& script, int frame,
+                   float jitter, uint64_t seed, Diver& d);
   struct SignerPlan {
     Diver diver;
     float jitter;
