@@ -36,8 +36,11 @@ struct BoxTrackerParams {
   // that one long gap and several short ones predict alike).
   float process_noise = 0.2f;
   // Measurement noise: the standard deviation of a detected edge, in box
-  // sizes.
-  float measurement_noise = 0.05f;
+  // sizes. A swimming diver's kicking fins move the detected box's edges by
+  // a large share of its size from frame to frame; at 0.05 the filter took
+  // that for velocity and its coasting boxes collapsed between detections
+  // (the pilot's closed loop, docs/pilot.md).
+  float measurement_noise = 0.15f;
   // The standard deviation of a new track's edge velocities (which start at
   // 0), in box sizes per second.
   float initial_velocity_noise = 0.5f;

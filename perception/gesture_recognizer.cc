@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "perception/detector_outputs.h"
+
 namespace diverlink::perception {
 namespace {
 
@@ -25,8 +27,11 @@ std::vector<HandDetection> AssignSides(std::vector<HandCandidate> candidates,
   const float min_gap = min_same_class_gap * static_cast<float>(image_width);
   for (size_t i = 1; i < candidates.size() && second == nullptr; ++i) {
     const HandCandidate& c = candidates[i];
-    if (c.gesture != first.gesture ||
-        std::abs(CentreX(c.box) - CentreX(first.box)) >= min_gap) {
+    const bool elsewhere =
+        c.gesture != first.gesture
+            ? Iou(c.box, first.box) <= kMaxSameHandIou
+            : std::abs(CentreX(c.box) - CentreX(first.box)) >= min_gap;
+    if (elsewhere) {
       second = &c;
     }
   }

@@ -57,10 +57,16 @@ struct HandCandidate {
 // the authors' 800 px wide frames.
 inline constexpr float kMinSameClassGap = 50.0f / 800.0f;
 
+// Two candidates of different classes overlapping by more than this IoU
+// are two readings of one hand.
+inline constexpr float kMaxSameHandIou = 0.3f;
+
 // Picks the diver's two hands among `candidates` (any order) and names their
 // sides, as gestures.md says: the most confident candidate is one hand; the
-// other is the most confident remaining candidate that is either of another
-// class or, of the same class, whose centre is at least
+// other is the most confident remaining candidate that is elsewhere: of
+// another class, not overlapping the first by more than
+// kMaxSameHandIou (a detector's second reading of the same hand is not the
+// other hand), or, of the same class, with its centre at least
 // `min_same_class_gap` x image width away horizontally (two detections of
 // one hand are not two hands). Then the hand on the image's right is the
 // diver's left. A lone hand gets the side of the image half it is in.

@@ -62,6 +62,15 @@ std::vector<Track> Hold(BoxTracker& tracker, const cv::Rect2f& box, int frames,
   return out;
 }
 
+// The tracker for detections without jitter: these tests follow exact
+// movers, so they trust the detector more than the default (set for divers'
+// kicking fins) and converge in a few frames.
+BoxTrackerParams ExactDetections() {
+  BoxTrackerParams p;
+  p.measurement_noise = 0.05f;
+  return p;
+}
+
 TEST(BoxTrackerTest, ConstantVelocityKeepsOneIdAndConverges) {
   const Mover truth{100, 120, 80, 160, 60, -20};
   BoxTracker tracker{BoxTrackerParams()};
@@ -189,7 +198,7 @@ TEST(BoxTrackerTest, ReAcquiresAtTheCoastingBound) {
 TEST(BoxTrackerTest, TwoDiversCrossingFarApartKeepTheirIds) {
   const Mover top{40, 40, 80, 120, 150, 0};
   const Mover bottom{520, 320, 80, 120, -150, 0};
-  BoxTracker tracker{BoxTrackerParams()};
+  BoxTracker tracker{ExactDetections()};
   uint32_t top_id = 0, bottom_id = 0;
   for (int f = 0; f < 30; ++f) {
     const double t = f * 0.1;
@@ -324,7 +333,7 @@ TEST(BoxTrackerTest, PredictedBoxesNeverInvertAndStayInTheImage) {
 
 TEST(BoxTrackerTest, BoxesLeavingTheImageAreClippedThenDropped) {
   const Mover truth{200, 200, 80, 120, 400, 0};  // Towards the right edge.
-  BoxTracker tracker{BoxTrackerParams()};
+  BoxTracker tracker{ExactDetections()};
   for (int f = 0; f < 8; ++f) {
     tracker.Update({Det(truth.At(f * 0.1))}, AtMs(100 * f), kImage);
   }

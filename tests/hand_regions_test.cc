@@ -272,6 +272,26 @@ TEST(AssignSidesTest, TwoDetectionsOfOneHandAreOneHand) {
   EXPECT_FALSE(TokenOf(one).has_value());
 }
 
+TEST(AssignSidesTest, TwoReadingsOfOneHandAreOneHand) {
+  // A detector reads the diver's left hand both as five and, less sure, as
+  // ok: the ok box is that hand again, not the other hand.
+  auto hands =
+      AssignSides({{cv::Rect2f(400, 100, 30, 30), Gesture::kFive, 0.9f},
+                   {cv::Rect2f(402, 101, 29, 30), Gesture::kOk, 0.8f},
+                   {cv::Rect2f(80, 100, 30, 30), Gesture::kFive, 0.7f}},
+                  640, 50.0f / 800);
+  ASSERT_EQ(hands.size(), 2u);
+  EXPECT_EQ(hands[0].gesture, Gesture::kFive);
+  EXPECT_FLOAT_EQ(hands[0].box.x, 400);
+  EXPECT_EQ(hands[1].gesture, Gesture::kFive);
+  EXPECT_FLOAT_EQ(hands[1].box.x, 80);
+  // Hands of two classes side by side, barely overlapping, are two hands.
+  auto close = AssignSides({{cv::Rect2f(300, 100, 30, 30), Gesture::kPic, 0.9f},
+                            {cv::Rect2f(325, 100, 30, 30), Gesture::kOk, 0.8f}},
+                           640, 50.0f / 800);
+  EXPECT_EQ(close.size(), 2u);
+}
+
 TEST(AssignSidesTest, NoCandidatesNoHands) {
   EXPECT_TRUE(AssignSides({}, 640, 0.06f).empty());
   EXPECT_FALSE(TokenOf({}).has_value());
