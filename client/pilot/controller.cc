@@ -1,0 +1,212 @@
+// SPDX-License-Identifier: Apache-2.0
+
+#include "client/pilot/controller.h"
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+
+namespace diverlink::pilot {
+namespace {
+
+absl::Duration FromProto(const google::protobuf::Duration& d) {
+  return absl::Seconds(d.seconds()) + absl::Nanoseconds(d.nanos());
+}
+
+PidGains GainsFrom(const PidConfig& c) {
+  PidGains g;
+  g.kp = c.kp();
+  g.ki = c.ki();
+  g.kd = c.kd();
+  g.derivative_filter_s = c.derivative_filter_s();
+  g.output_min = c.output_min();
+  g.output_max = c.output_max();
+  return g;
+}
+
+absl::Time FromProto(const google::protobuf::Timestamp& t) {
+  return absl::FromUnixSeconds(t.seconds()) + absl::Nanoseconds(t.nanos());
+}
+
+// Moves `from` towards `to` by at most `step`.
+double Slew(double from, double to, double step) {
+  return from + std::clamp(to - from, -step, step);
+}
+
+}  // namespace
+
+std::map<std::string, double> TunableSettings(const PilotConfig& c) {
+  return {{"target_size", c.servo().target_size()},
+          {"turn_command", c.behaviours().turn_command()},
+          {"heave_command", c.behaviours().heave_command()},
+          {"forward_command", c.behaviours().forward_command()},
+          {"max_speed", c.servo().speed().output_max()},
+          {"snapshot_interval_s", c.snapshots().interval_s()}};
+}
+
+ServoSettings ServoSettingsFrom(const PilotConfig& c) {
+  ServoSettings s;
+  s.yaw = GainsFrom(c.servo().yaw());
+  s.pitch = GainsFrom(c.servo().pitch());
+  s.speed = GainsFrom(c.servo().speed());
+  s.heave = GainsFrom(c.servo().heave());
+  s.target_size = c.servo().target_size();
+  s.aim_from_top = c.servo().aim_from_top();
+  s.lost_hold = FromProto(c.servo().lost_hold());
+  s.lost_decay = FromProto(c.servo().lost_decay());
+  return s;
+}
+
+Controller::Controller(const PilotConfig& config, const ServoSettings& servo)
+    : config_(config), parameters_(TunableSettings(config)), servo_(servo) {}
+
+absl::StatusOr<std::unique_ptr<Controller>> Controller::Create(
+    const PilotConfig& config, InstructionExecutor::Listener* listener) {
+  const ServoSettings servo = ServoSettingsFrom(config);
+  if (absl::Status s = ValidateServoSettings(servo); !s.ok()) return s;
+  const ServoConfig& sc = config.servo();
+  if (FromProto(sc.watchdog()) <= absl::ZeroDuration()) {
+    return absl::InvalidArgumentError("servo.watchdog must be positive");
+  }
+  if (!(sc.max_command_rate() > 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("servo.max_command_rate must be positive, got ",
+                     sc.max_command_rate()));
+  }
+  for (double v :
+       {config.behaviours().turn_command(), config.behaviours().heave_command(),
+        config.behaviours().forward_command()}) {
+    if (!(v >= 0 && v <= 1)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "behaviours: turn_command, heave_command and forward_command must "
+          "be in [0, 1], got ",
+          v));
+    }
+  }
+  Task default_task;
+  if (!Task_Parse(config.behaviours().default_task(), &default_task)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("behaviours.default_task: unknown task \"",
+                     config.behaviours().default_task(), "\""));
+  }
+  std::unique_ptr<Controller> c(new Controller(config, servo));
+  if (absl::Status s = c->parameters_.Bind(std::vector<Parameter>(
+          config.parameter().begin(), config.parameter().end()));
+      !s.ok()) {
+    return s;
+  }
+  absl::StatusOr<InstructionExecutor> executor = InstructionExecutor::Create(
+      std::vector<Program>(config.program().begin(), config.program().end()),
+      default_task, &c->parameters_, listener);
+  if (!executor.ok()) return executor.status();
+  c->executor_.emplace(std::move(*executor));
+  c->activity_ = c->executor_->At(absl::InfinitePast());
+  return c;
+}
+
+void Controller::OnResult(const v1::FrameResult& result, absl::Time now) {
+  last_result_ = now;
+  if (result.status().code() != 0) return;
+  diver_signing_ =
+      result.hands_size() > 0 || result.decoder().accepted_tokens_size() > 0;
+  // Follow the diver followed before while the tracker keeps it; otherwise
+  // the most confident one.
+  const v1::DiverDetection* best = nullptr;
+  for (const v1::DiverDetection& d : result.divers()) {
+    if (d.object_class() == v1::DiverDetection::ROBOT) continue;
+    if (d.confidence() < config_.servo().min_confidence()) continue;
+    if (followed_track_ != 0 && d.track_id() == followed_track_) {
+      best = &d;
+      break;
+    }
+    if (best == nullptr || d.confidence() > best->confidence()) best = &d;
+  }
+  const absl::Time captured =
+      result.has_capture_time() ? FromProto(result.capture_time()) : now;
+  if (best == nullptr) {
+    followed_.reset();
+    servo_.Observe(captured, std::nullopt);
+  } else {
+    const v1::BoundingBox& b = best->normalized_box();
+    followed_ = NormalizedBox{b.x_min(), b.y_min(), b.x_max(), b.y_max()};
+    followed_track_ = best->track_id();
+    servo_.Observe(captured, followed_);
+  }
+  if (result.has_instruction() &&
+      result.instruction().instruction_id() > last_instruction_id_) {
+    last_instruction_id_ = result.instruction().instruction_id();
+    // A refused instruction is reported to the listener and changes
+    // nothing; the robot goes on with what it did.
+    executor_->Execute(result.instruction(), now).IgnoreError();
+    SyncParameters();
+  }
+}
+
+void Controller::OnSessionOpened(bool resumed) {
+  if (!resumed) last_instruction_id_ = 0;
+}
+
+void Controller::SyncParameters() {
+  servo_.set_target_size(parameters_.Get("target_size"));
+  servo_.set_max_speed(parameters_.Get("max_speed"));
+}
+
+AquaCommand Controller::Wanted(absl::Time now) {
+  AquaCommand want;
+  switch (activity_.task) {
+    case FOLLOW:
+      want = servo_.Command(now);
+      // Neither chase nor back away from a diver who is talking.
+      if (diver_signing_ && config_.servo().hold_distance_while_signing()) {
+        want.speed = 0;
+      }
+      break;
+    case LEFT:
+      want.yaw = -parameters_.Get("turn_command");
+      break;
+    case RIGHT:
+      want.yaw = parameters_.Get("turn_command");
+      break;
+    case UP:
+      want.heave = parameters_.Get("heave_command");
+      break;
+    case DOWN:
+      want.heave = -parameters_.Get("heave_command");
+      break;
+    case FORWARD:
+      want.speed = parameters_.Get("forward_command");
+      break;
+    default:  // HOVER: the autopilot holds the robot in place.
+      break;
+  }
+  return want;
+}
+
+AquaCommand Controller::Tick(absl::Time now) {
+  activity_ = executor_->At(now);
+  AquaCommand out;
+  const absl::Duration watchdog = FromProto(config_.servo().watchdog());
+  watchdog_tripped_ = !last_result_ || now - *last_result_ > watchdog;
+  if (!watchdog_tripped_) {
+    const AquaCommand want = Wanted(now);
+    const double dt =
+        last_tick_ ? std::max(0.0, absl::ToDoubleSeconds(now - *last_tick_))
+                   : 0.0;
+    const double step = config_.servo().max_command_rate() * dt;
+    out.roll = Slew(last_command_.roll, want.roll, step);
+    out.pitch = Slew(last_command_.pitch, want.pitch, step);
+    out.yaw = Slew(last_command_.yaw, want.yaw, step);
+    out.heave = Slew(last_command_.heave, want.heave, step);
+    out.speed = Slew(last_command_.speed, want.speed, step);
+  }
+  // Tripped: hover at once, not slewed; the link or the server is gone.
+  last_tick_ = now;
+  out.time = now;
+  out.sequence = ++sequence_;
+  last_command_ = out;
+  return out;
+}
+
+}  // namespace diverlink::pilot
