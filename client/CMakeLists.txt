@@ -9,3 +9,4 @@ add_executable(diverlink-script script_main.cc)
 target_link_libraries(diverlink-script PRIVATE diverlink_client absl::flags absl::flags_parse
                       absl::flags_usage absl::strings diverlink_warnings)
 install(TARGETS diverlink-script RUNTIME DESTINATION bin)
+add_subdirectory(pilot)

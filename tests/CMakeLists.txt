@@ -1,9 +1,13 @@
 # SPDX-License-Identifier: Apache-2.0
-# diverlink_test(<name> <source> <libraries>... [REQUIRES_FIXTURE <fixture>]):
-# a GoogleTest binary whose tests CTest lists one by one (and runs after the
-# fixture's setup test, when one is named).
+# diverlink_test(<name> <source> <libraries>... [REQUIRES_FIXTURE <fixture>]
+#                [TIMEOUT <seconds>]): a GoogleTest binary whose tests CTest
+# lists one by one (and runs after the fixture's setup test, when one is
+# named), each with a timeout (default 120 s).
 function(diverlink_test name source)
-  cmake_parse_arguments(ARG "" "REQUIRES_FIXTURE" "" ${ARGN})
+  cmake_parse_arguments(ARG "" "REQUIRES_FIXTURE;TIMEOUT" "" ${ARGN})
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 120)
+  endif()
   add_executable(${name} ${source})
   target_link_libraries(${name} PRIVATE ${ARG_UNPARSED_ARGUMENTS} GTest::gtest_main GTest::gmock diverlink_warnings)
   target_compile_definitions(${name} PRIVATE
@@ -13,7 +17,7 @@ function(diverlink_test name source)
   if(ARG_REQUIRES_FIXTURE)
     set(fixture FIXTURES_REQUIRED ${ARG_REQUIRES_FIXTURE})
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 ${fixture})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${ARG_TIMEOUT} ${fixture})
 endfunction()
 
 diverlink_test(grammar_test grammar_test.cc diverlink_fsm)
@@ -80,3 +84,16 @@ diverlink_test(hand_regions_test hand_regions_test.cc diverlink_perception diver
 # Pipeline B: a gesture detector through the ONNX adapter (the SSD layout
 # example of the same smoke run, its classes renamed to gestures).
 diverlink_test(detector_gesture_recognizer_test detector_gesture_recognizer_test.cc diverlink_perception REQUIRES_FIXTURE training_exports)
+
+# The pilot: its controller and instruction semantics, its robot links, and
+# the closed loop through a real diverlinkd.
+diverlink_test(pilot_control_test pilot_control_test.cc diverlink_pilot_control diverlink_pilot_config)
+diverlink_test(pilot_executor_test pilot_executor_test.cc diverlink_pilot_control diverlink_pilot_config)
+include(pilot_links.cmake)
+diverlink_test(pilot_io_test pilot_io_test.cc diverlink_pilot diverlink_test_support)
+diverlink_test(sim_aqua_test sim_aqua_test.cc diverlink_sim)
+diverlink_test(pilot_session_link_test pilot_session_link_test.cc diverlink_pilot diverlink_test_support)
+add_dependencies(pilot_session_link_test diverlinkd)
+diverlink_test(pilot_closed_loop_test pilot_closed_loop_test.cc diverlink_pilot diverlink_test_support
+  TIMEOUT 600)
+add_dependencies(pilot_closed_loop_test diverlinkd)

@@ -1,0 +1,231 @@
+// SPDX-License-Identifier: Apache-2.0
+
+#include "client/pilot/pilot.h"
+
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/time/clock.h"
+#include "opencv2/imgcodecs.hpp"
+#include "opencv2/imgproc.hpp"
+
+namespace diverlink::pilot {
+namespace {
+
+std::string TimeText(absl::Time t) {
+  return absl::FormatTime("%Y-%m-%dT%H:%M:%E3SZ", t, absl::UTCTimeZone());
+}
+
+}  // namespace
+
+std::string JsonString(const std::string& text) {
+  std::string out = "\"";
+  for (char c : text) {
+    switch (c) {
+      case '"':
+        out += "\\\"";
+        break;
+      case '\\':
+        out += "\\\\";
+        break;
+      case '\n':
+        out += "\\n";
+        break;
+      default:
+        if (static_cast<unsigned char>(c) < 0x20) {
+          out += absl::StrFormat("\\u%04x", c);
+        } else {
+          out += c;
+        }
+    }
+  }
+  return out + "\"";
+}
+
+void EncodeFrame(const cv::Mat& image, const CameraConfig& camera,
+                 uint64_t sequence, absl::Time capture_time,
+                 std::vector<unsigned char>& scratch, v1::Frame& frame) {
+  thread_local cv::Mat resized;
+  const cv::Mat* src = &image;
+  if (camera.width() > 0 && (image.cols != static_cast<int>(camera.width()) ||
+                             image.rows != static_cast<int>(camera.height()))) {
+    cv::resize(image, resized,
+               cv::Size(static_cast<int>(camera.width()),
+                        static_cast<int>(camera.height())),
+               0, 0, cv::INTER_AREA);
+    src = &resized;
+  }
+  cv::imencode(
+      ".jpg", *src, scratch,
+      {cv::IMWRITE_JPEG_QUALITY, static_cast<int>(camera.jpeg_quality())});
+  frame.Clear();
+  frame.set_sequence(sequence);
+  const int64_t nanos = absl::ToUnixNanos(capture_time);
+  frame.mutable_capture_time()->set_seconds(nanos / 1000000000);
+  frame.mutable_capture_time()->set_nanos(
+      static_cast<int32_t>(nanos % 1000000000));
+  v1::Image* img = frame.mutable_image();
+  img->set_encoding(v1::Image::JPEG);
+  img->set_data(scratch.data(), scratch.size());
+}
+
+absl::StatusOr<std::unique_ptr<PilotLog>> PilotLog::Open(
+    const std::string& path, bool quiet) {
+  std::FILE* file = nullptr;
+  if (!path.empty()) {
+    file = std::fopen(path.c_str(), "a");
+    if (file == nullptr) {
+      return absl::UnavailableError(
+          absl::StrCat("cannot open the log ", path, " for appending"));
+    }
+  }
+  return std::unique_ptr<PilotLog>(new PilotLog(file, quiet));
+}
+
+PilotLog::~PilotLog() {
+  if (file_ != nullptr) std::fclose(file_);
+}
+
+void PilotLog::Event(absl::Time time, const std::string& kind,
+                     const std::string& fields) {
+  const std::string line = absl::StrCat(
+      "{\"time\":\"", TimeText(time), "\",\"event\":", JsonString(kind),
+      fields.empty() ? "" : ",", fields, "}\n");
+  absl::MutexLock lock(&mu_);
+  if (!quiet_) std::fputs(line.c_str(), stderr);
+  if (file_ != nullptr) {
+    std::fputs(line.c_str(), file_);
+    std::fflush(file_);
+  }
+}
+
+void PilotLog::OnInstruction(absl::Time time, const v1::Instruction& in,
+                             const absl::Status& outcome) {
+  Event(time, outcome.ok() ? "instruction" : "instruction_refused",
+        absl::StrCat(
+            "\"id\":", in.instruction_id(), ",\"text\":", JsonString(in.text()),
+            outcome.ok()
+                ? ""
+                : absl::StrCat(",\"error\":",
+                               JsonString(std::string(outcome.message())))));
+}
+
+void PilotLog::OnActivity(absl::Time time, const Activity& a) {
+  Event(time, "activity",
+        absl::StrCat("\"task\":", JsonString(Task_Name(a.task)),
+                     ",\"snapshots\":", a.snapshots ? "true" : "false",
+                     ",\"instruction\":", a.instruction_id,
+                     ",\"what\":", JsonString(a.description)));
+}
+
+void PilotLog::OnParameter(absl::Time time, int number,
+                           const std::string& setting, double value) {
+  Event(time, "parameter",
+        absl::StrCat("\"number\":", number, ",\"setting\":",
+                     JsonString(setting), ",\"value\":", value));
+}
+
+bool Snapshotter::Offer(const Activity& activity, double interval_s,
+                        absl::Time time, uint64_t sequence,
+                        const std::string& jpeg) {
+  if (!activity.snapshots || time - last_ < absl::Seconds(interval_s)) {
+    return false;
+  }
+  std::error_code ec;
+  std::filesystem::create_directories(directory_, ec);
+  const std::string path =
+      absl::StrCat(directory_, "/frame-", sequence, ".jpg");
+  std::ofstream out(path, std::ios::binary);
+  out.write(jpeg.data(), static_cast<std::streamsize>(jpeg.size()));
+  if (!out) {
+    if (log_) {
+      log_->Event(time, "snapshot_failed",
+                  absl::StrCat("\"path\":", JsonString(path)));
+    }
+    return false;
+  }
+  last_ = time;
+  ++saved_;
+  return true;
+}
+
+absl::Status RunLive(const PilotConfig& config, FrameSource& source,
+                     SessionLink& session, Controller& controller,
+                     AquaLink& link, PilotLog& log,
+                     const std::atomic<bool>& stop) {
+  absl::Mutex mu;  // Guards the controller between the two threads.
+  std::atomic<bool> done{false};
+  const absl::Duration period = absl::Seconds(1.0 / config.control_rate_hz());
+
+  std::thread control([&] {
+    absl::Time next = absl::Now();
+    int failures = 0;
+    while (!done.load()) {
+      AquaCommand command;
+      {
+        absl::MutexLock lock(&mu);
+        command = controller.Tick(absl::Now());
+      }
+      if (absl::Status s = link.Send(command); !s.ok()) {
+        // Logged once per run of failures, not at 20 Hz.
+        if (failures++ == 0) {
+          log.Event(
+              absl::Now(), "link_error",
+              absl::StrCat("\"error\":", JsonString(std::string(s.message()))));
+        }
+      } else {
+        failures = 0;
+      }
+      next += period;
+      const absl::Time now = absl::Now();
+      if (next < now) next = now;  // Late: do not burst to catch up.
+      absl::SleepFor(next - now);
+    }
+    // Leave the robot hovering.
+    link.Send(AquaCommand{}).IgnoreError();
+  });
+
+  Snapshotter snapshots(config.snapshots().directory(), &log);
+  std::vector<unsigned char> scratch;
+  v1::Frame frame;
+  uint64_t sequence = 0;
+  absl::Status outcome;
+  while (!stop.load()) {
+    absl::StatusOr<CapturedFrame> captured = source.Next();
+    if (absl::IsOutOfRange(captured.status())) break;
+    if (absl::IsDataLoss(captured.status())) {
+      log.Event(
+          absl::Now(), "frame_skipped",
+          absl::StrCat("\"error\":",
+                       JsonString(std::string(captured.status().message()))));
+      continue;
+    }
+    if (!captured.ok()) {
+      outcome = captured.status();
+      break;
+    }
+    EncodeFrame(captured->bgr, config.camera(), ++sequence, captured->time,
+                scratch, frame);
+    absl::StatusOr<v1::FrameResult> result = session.Send(frame);
+    if (!result.ok()) continue;  // The link reports drops; the watchdog hovers.
+    Activity activity;
+    double interval;
+    {
+      absl::MutexLock lock(&mu);
+      controller.OnResult(*result, absl::Now());
+      activity = controller.activity();
+      interval = controller.parameters().Get("snapshot_interval_s");
+    }
+    snapshots.Offer(activity, interval, captured->time, sequence,
+                    frame.image().data());
+  }
+  done.store(true);
+  control.join();
+  session.Close().IgnoreError();
+  return outcome;
+}
+
+}  // namespace diverlink::pilot

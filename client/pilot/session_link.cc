@@ -1,0 +1,78 @@
+// SPDX-License-Identifier: Apache-2.0
+
+#include "client/pilot/session_link.h"
+
+#include <algorithm>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+
+namespace diverlink::pilot {
+
+SessionLink::SessionLink(std::shared_ptr<grpc::Channel> channel,
+                         v1::OpenSession open, const ReconnectPolicy& policy,
+                         OpenedCallback on_opened, DroppedCallback on_dropped)
+    : channel_(channel),
+      stub_(v1::DiverLink::NewStub(channel)),
+      open_(std::move(open)),
+      policy_(policy),
+      on_opened_(std::move(on_opened)),
+      on_dropped_(std::move(on_dropped)),
+      backoff_(policy.initial) {}
+
+absl::Status SessionLink::Connect() {
+  const absl::Time now = absl::Now();
+  if (now < next_attempt_) {
+    return absl::UnavailableError(
+        absl::StrCat("link to diverlinkd down; next attempt in ",
+                     absl::FormatDuration(absl::Trunc(next_attempt_ - now,
+                                                      absl::Milliseconds(1)))));
+  }
+  // A stream that lost its link may still look attached to the server:
+  // take the session over rather than be refused.
+  open_.set_take_over(opens_ > 0);
+  // Bound the wait for a connection only; the stream itself then lives as
+  // long as the link does.
+  absl::StatusOr<std::unique_ptr<client::SessionStream>> stream =
+      absl::UnavailableError(
+          absl::StrCat("cannot reach diverlinkd within ",
+                       absl::FormatDuration(policy_.open_timeout)));
+  if (channel_->WaitForConnected(
+          absl::ToChronoTime(now + policy_.open_timeout))) {
+    stream = client::SessionStream::Open(*stub_, open_);
+  }
+  if (!stream.ok()) {
+    next_attempt_ = now + backoff_;
+    backoff_ = std::min(backoff_ * 2, policy_.max);
+    return stream.status();
+  }
+  stream_ = std::move(*stream);
+  open_.set_session_id(stream_->opened().session().session_id());
+  backoff_ = policy_.initial;
+  if (opens_++ > 0) ++reconnects_;
+  if (on_opened_) on_opened_(stream_->opened());
+  return absl::OkStatus();
+}
+
+absl::StatusOr<v1::FrameResult> SessionLink::Send(const v1::Frame& frame) {
+  if (!stream_) {
+    if (absl::Status s = Connect(); !s.ok()) return s;
+  }
+  absl::StatusOr<v1::FrameResult> result = stream_->Send(frame);
+  if (!result.ok()) {
+    stream_.reset();
+    next_attempt_ = absl::Now() + backoff_;
+    if (on_dropped_) on_dropped_(result.status());
+  }
+  return result;
+}
+
+absl::Status SessionLink::Close() {
+  if (!stream_) return absl::OkStatus();
+  absl::Status s = stream_->Finish();
+  stream_.reset();
+  return s;
+}
+
+}  // namespace diverlink::pilot

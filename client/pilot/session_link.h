@@ -1,0 +1,75 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// The pilot's session with diverlinkd, kept up across dropped links: a
+// broken stream is reopened under the same session id (taking it over from
+// a half-open one), so the server resumes the decoder where it was. Retries
+// back off exponentially; while the link is down Send fails fast, so the
+// camera loop never stalls (and the controller's watchdog hovers).
+//
+// Not thread-safe.
+
+#ifndef DIVERLINK_CLIENT_PILOT_SESSION_LINK_H_
+#define DIVERLINK_CLIENT_PILOT_SESSION_LINK_H_
+
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "absl/time/time.h"
+#include "client/session_stream.h"
+#include "diverlink/v1/diverlink.grpc.pb.h"
+
+namespace diverlink::pilot {
+
+struct ReconnectPolicy {
+  absl::Duration initial = absl::Milliseconds(200);
+  absl::Duration max = absl::Seconds(5);
+  // How long one attempt to open the stream may take.
+  absl::Duration open_timeout = absl::Seconds(2);
+};
+
+class SessionLink {
+ public:
+  // Told of each (re)opened session and of each drop, for the log.
+  using OpenedCallback = std::function<void(const v1::SessionOpened&)>;
+  using DroppedCallback = std::function<void(const absl::Status&)>;
+
+  SessionLink(std::shared_ptr<grpc::Channel> channel, v1::OpenSession open,
+              const ReconnectPolicy& policy, OpenedCallback on_opened,
+              DroppedCallback on_dropped);
+
+  // Sends one frame and returns its result. UNAVAILABLE (at once) while the
+  // link is down and the next retry is not due; the error of the attempt
+  // when a retry fails; a broken stream is reported and dropped. A frame
+  // result's own non-OK status (a bad frame) is a result, not an error.
+  absl::StatusOr<v1::FrameResult> Send(const v1::Frame& frame);
+
+  bool connected() const { return stream_ != nullptr; }
+  // The session id the server uses (the configured one, or the one it
+  // chose); empty before the first open.
+  const std::string& session_id() const { return open_.session_id(); }
+  int reconnects() const { return reconnects_; }
+
+  // Ends the stream cleanly (the session stays on the server until its TTL).
+  absl::Status Close();
+
+ private:
+  absl::Status Connect();
+
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::DiverLink::Stub> stub_;
+  v1::OpenSession open_;
+  ReconnectPolicy policy_;
+  OpenedCallback on_opened_;
+  DroppedCallback on_dropped_;
+  std::unique_ptr<client::SessionStream> stream_;
+  absl::Duration backoff_;
+  absl::Time next_attempt_ = absl::InfinitePast();
+  int opens_ = 0;
+  int reconnects_ = 0;
+};
+
+}  // namespace diverlink::pilot
+
+#endif  // DIVERLINK_CLIENT_PILOT_SESSION_LINK_H_

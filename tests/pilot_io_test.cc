@@ -1,0 +1,126 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// The pilot's inputs: its config (embedded defaults, a file on top, clear
+// errors) and its frame sources (image folders in numeric order, unreadable
+// files skipped with a reason, missing sources refused).
+
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "client/pilot/config.h"
+#include "client/pilot/frame_source.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "opencv2/imgcodecs.hpp"
+#include "tests/server_process.h"
+
+namespace diverlink::pilot {
+namespace {
+
+using ::testing::HasSubstr;
+
+void WriteFile(const std::string& path, const std::string& text) {
+  std::ofstream(path, std::ios::binary) << text;
+}
+
+TEST(PilotConfigTest, TheEmbeddedDefaultsAreValidAndComplete) {
+  const PilotConfig c = DefaultPilotConfig();
+  EXPECT_TRUE(ValidatePilotConfig(c).ok()) << ValidatePilotConfig(c);
+  EXPECT_EQ(c.control_rate_hz(), 20);
+  EXPECT_GT(c.servo().yaw().kp(), 0);
+  EXPECT_EQ(c.program_size(), 2);
+  EXPECT_EQ(c.parameter_size(), 6);
+}
+
+TEST(PilotConfigTest, AFileOnTopWinsAndReplacesTablesWhole) {
+  const std::string dir = testing::MakeTempDir();
+  WriteFile(dir + "/pilot.textproto", R"(
+    control_rate_hz: 50
+    servo { yaw { kp: 2 } }
+    program { number: 3 name: "dive" step { task: DOWN duration { seconds: 4 } } }
+  )");
+  auto c = LoadPilotConfig(dir + "/pilot.textproto");
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->control_rate_hz(), 50);
+  EXPECT_EQ(c->servo().yaw().kp(), 2);
+  // What the file did not touch keeps its default.
+  EXPECT_EQ(c->servo().yaw().output_max(), 1);
+  EXPECT_EQ(c->camera().jpeg_quality(),
+            DefaultPilotConfig().camera().jpeg_quality());
+  ASSERT_EQ(c->program_size(), 1);
+  EXPECT_EQ(c->program(0).name(), "dive");
+  EXPECT_EQ(c->parameter_size(), 6);  // Not given: the default table.
+}
+
+TEST(PilotConfigTest, ErrorsNameTheFileAndThePlace) {
+  const std::string dir = testing::MakeTempDir();
+  WriteFile(dir + "/bad.textproto", "servo {\n  yaw { kp: fast }\n}\n");
+  auto c = LoadPilotConfig(dir + "/bad.textproto");
+  EXPECT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(c.status().message()),
+              HasSubstr(dir + "/bad.textproto:2:"));
+  EXPECT_EQ(LoadPilotConfig(dir + "/none.textproto").status().code(),
+            absl::StatusCode::kNotFound);
+  auto bad = PilotConfigFromText("camera { jpeg_quality: 101 }", "flags");
+  EXPECT_THAT(std::string(bad.status().message()), HasSubstr("jpeg_quality"));
+  bad = PilotConfigFromText("link { target: \"serial:/dev/ttyS0\" }", "flags");
+  EXPECT_THAT(std::string(bad.status().message()), HasSubstr("serial"));
+  bad = PilotConfigFromText("link { target: \"sim\" }", "flags");
+  EXPECT_THAT(std::string(bad.status().message()), HasSubstr("sim: camera"));
+}
+
+TEST(FrameSourceTest, AFolderPlaysInTheOrderOfTheNumbersInTheNames) {
+  const std::string dir = testing::MakeTempDir();
+  const cv::Mat image(24, 32, CV_8UC3, cv::Scalar(10, 20, 30));
+  for (const char* name :
+       {"frame10.png", "frame9.png", "frame100.jpg", "cover.png"}) {
+    ASSERT_TRUE(cv::imwrite(dir + "/" + name, image));
+  }
+  WriteFile(dir + "/notes.txt", "not an image");
+  auto files = ListImages(dir);
+  ASSERT_TRUE(files.ok()) << files.status();
+  std::vector<std::string> names;
+  for (const std::string& f : *files) names.push_back(f.substr(dir.size() + 1));
+  EXPECT_THAT(names, ::testing::ElementsAre("frame9.png", "frame10.png",
+                                            "frame100.jpg", "cover.png"));
+
+  auto source = OpenFrameSource("dir:" + dir, 10);
+  ASSERT_TRUE(source.ok()) << source.status();
+  auto first = (*source)->Next();
+  auto second = (*source)->Next();
+  ASSERT_TRUE(first.ok() && second.ok());
+  EXPECT_EQ(first->bgr.size(), image.size());
+  EXPECT_EQ(second->time - first->time, absl::Milliseconds(100));
+}
+
+TEST(FrameSourceTest, AnUnreadableImageIsSkippedWithItsNameAndTheRestPlays) {
+  const std::string dir = testing::MakeTempDir();
+  ASSERT_TRUE(cv::imwrite(dir + "/1.png", cv::Mat(8, 8, CV_8UC3)));
+  WriteFile(dir + "/2.jpg", "truncated");
+  ASSERT_TRUE(cv::imwrite(dir + "/3.png", cv::Mat(8, 8, CV_8UC3)));
+  auto source = OpenFrameSource("dir:" + dir, 10);
+  ASSERT_TRUE(source.ok());
+  EXPECT_TRUE((*source)->Next().ok());
+  auto broken = (*source)->Next();
+  EXPECT_EQ(broken.status().code(), absl::StatusCode::kDataLoss);
+  EXPECT_THAT(std::string(broken.status().message()), HasSubstr("2.jpg"));
+  EXPECT_TRUE((*source)->Next().ok());
+  EXPECT_EQ((*source)->Next().status().code(), absl::StatusCode::kOutOfRange);
+}
+
+TEST(FrameSourceTest, MissingOrMisspelledSourcesAreRefusedByName) {
+  const std::string dir = testing::MakeTempDir();
+  EXPECT_EQ(OpenFrameSource("dir:" + dir, 10).status().code(),
+            absl::StatusCode::kNotFound);  // No images in it.
+  auto missing = OpenFrameSource("file:" + dir + "/dive.mp4", 10);
+  EXPECT_EQ(missing.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_THAT(std::string(missing.status().message()), HasSubstr("dive.mp4"));
+  EXPECT_EQ(OpenFrameSource("device:front", 10).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(OpenFrameSource("rtsp://cam", 10).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace diverlink::pilot

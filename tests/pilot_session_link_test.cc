@@ -1,0 +1,117 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// The pilot's session link against a real diverlinkd: a dropped stream is
+// reopened under the same session id and the server resumes the decoder
+// where it was; while the server is gone, sends fail fast instead of
+// stalling the camera loop.
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "client/pilot/session_link.h"
+#include "client/session_stream.h"
+#include "grpcpp/grpcpp.h"
+#include "gtest/gtest.h"
+#include "tests/server_process.h"
+
+namespace diverlink::pilot {
+namespace {
+
+v1::Frame TokenFrame(uint64_t sequence, v1::Gesture left, v1::Gesture right) {
+  v1::Frame f;
+  f.set_sequence(sequence);
+  f.mutable_capture_time()->set_seconds(1000 + static_cast<int64_t>(sequence));
+  f.mutable_client_token()->set_left(left);
+  f.mutable_client_token()->set_right(right);
+  return f;
+}
+
+v1::OpenSession Open(const std::string& id) {
+  v1::OpenSession open;
+  open.set_session_id(id);
+  open.mutable_pipelines()->set_diver_detector(v1::DIVER_DETECTOR_NONE);
+  open.mutable_pipelines()->set_gesture_recognizer(v1::GESTURE_RECOGNIZER_NONE);
+  open.mutable_decoder()->set_hold_frames(2);
+  return open;
+}
+
+TEST(PilotSessionLinkTest, ADroppedStreamResumesTheSessionWithItsDecoder) {
+  auto server = testing::ServerProcess::Start({});
+  ASSERT_TRUE(server.ok()) << server.status();
+  auto channel = grpc::CreateChannel((*server)->address(),
+                                     grpc::InsecureChannelCredentials());
+  std::vector<bool> opened;  // `resumed` of each open.
+  std::vector<std::string> drops;
+  ReconnectPolicy policy;
+  policy.initial = absl::Milliseconds(50);
+  SessionLink link(
+      channel, Open("aqua-resume"), policy,
+      [&opened](const v1::SessionOpened& o) { opened.push_back(o.resumed()); },
+      [&drops](const absl::Status& s) { drops.emplace_back(s.ToString()); });
+
+  // The diver signs STOP (held 2 frames).
+  for (uint64_t seq : {1u, 2u}) {
+    auto r = link.Send(TokenFrame(seq, v1::GESTURE_ZERO, v1::GESTURE_ZERO));
+    ASSERT_TRUE(r.ok()) << r.status();
+  }
+  ASSERT_TRUE(link.connected());
+
+  // The link drops: here another stream takes the session over, as the
+  // server sees a robot that came back on a new connection.
+  auto stub = v1::DiverLink::NewStub(channel);
+  v1::OpenSession steal = Open("aqua-resume");
+  steal.set_take_over(true);
+  auto other = client::SessionStream::Open(*stub, steal);
+  ASSERT_TRUE(other.ok()) << other.status();
+
+  auto lost = link.Send(TokenFrame(3, v1::GESTURE_FIVE, v1::GESTURE_FIVE));
+  EXPECT_FALSE(lost.ok());
+  EXPECT_FALSE(link.connected());
+  ASSERT_EQ(drops.size(), 1u);
+
+  // After the backoff the link reopens the same session, decoder and all.
+  absl::SleepFor(absl::Milliseconds(120));
+  absl::StatusOr<v1::FrameResult> r;
+  for (uint64_t seq : {4u, 5u}) {
+    r = link.Send(TokenFrame(seq, v1::GESTURE_FIVE, v1::GESTURE_FIVE));
+    ASSERT_TRUE(r.ok()) << r.status();
+  }
+  EXPECT_EQ(link.reconnects(), 1);
+  ASSERT_EQ(opened.size(), 2u);
+  EXPECT_FALSE(opened[0]);
+  EXPECT_TRUE(opened[1]);
+  // STOP from before the drop, HOVER after it.
+  ASSERT_EQ(r->decoder().accepted_tokens_size(), 2);
+  EXPECT_EQ(r->decoder().accepted_tokens(0).name(), "STOP");
+  EXPECT_EQ(r->decoder().accepted_tokens(1).name(), "HOVER");
+  EXPECT_EQ(link.session_id(), "aqua-resume");
+  EXPECT_TRUE(link.Close().ok());
+  other->reset();
+  EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
+}
+
+TEST(PilotSessionLinkTest, WhileTheServerIsGoneSendsFailFastAndSayWhen) {
+  auto server = testing::ServerProcess::Start({});
+  ASSERT_TRUE(server.ok()) << server.status();
+  ReconnectPolicy policy;
+  policy.initial = absl::Seconds(30);  // No retry during the test.
+  policy.open_timeout = absl::Milliseconds(500);
+  SessionLink link(grpc::CreateChannel((*server)->address(),
+                                       grpc::InsecureChannelCredentials()),
+                   Open(""), policy, nullptr, nullptr);
+  ASSERT_TRUE(
+      link.Send(TokenFrame(1, v1::GESTURE_ZERO, v1::GESTURE_ZERO)).ok());
+  EXPECT_FALSE(link.session_id().empty());  // The server chose one.
+  EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
+
+  EXPECT_FALSE(
+      link.Send(TokenFrame(2, v1::GESTURE_ZERO, v1::GESTURE_ZERO)).ok());
+  auto again = link.Send(TokenFrame(3, v1::GESTURE_ZERO, v1::GESTURE_ZERO));
+  EXPECT_EQ(again.status().code(), absl::StatusCode::kUnavailable);
+  EXPECT_NE(again.status().message().find("next attempt in"), std::string::npos)
+      << again.status();
+}
+
+}  // namespace
+}  // namespace diverlink::pilot
