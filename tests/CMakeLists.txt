@@ -94,6 +94,8 @@ diverlink_test(pilot_io_test pilot_io_test.cc diverlink_pilot diverlink_test_sup
 diverlink_test(sim_aqua_test sim_aqua_test.cc diverlink_sim)
 diverlink_test(pilot_session_link_test pilot_session_link_test.cc diverlink_pilot diverlink_test_support)
 add_dependencies(pilot_session_link_test diverlinkd)
+diverlink_test(pilot_live_test pilot_live_test.cc diverlink_sim diverlink_test_support absl::strings)
+add_dependencies(pilot_live_test diverlinkd diverlink-pilot)
 diverlink_test(pilot_closed_loop_test pilot_closed_loop_test.cc diverlink_pilot diverlink_test_support
   TIMEOUT 600)
 add_dependencies(pilot_closed_loop_test diverlinkd)

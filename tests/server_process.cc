@@ -27,8 +27,9 @@ std::string ReadFile(const std::string& path) {
 }
 
 // Forks and execs diverlinkd with stderr (and stdout) to `log_path`.
-pid_t Spawn(const std::vector<std::string>& args, const std::string& log_path) {
-  std::vector<std::string> argv_storage = {DiverlinkdPath()};
+pid_t Spawn(const std::string& program, const std::vector<std::string>& args,
+            const std::string& log_path) {
+  std::vector<std::string> argv_storage = {program};
   argv_storage.insert(argv_storage.end(), args.begin(), args.end());
   std::vector<char*> argv;
   for (std::string& a : argv_storage) argv.push_back(a.data());
@@ -84,7 +85,7 @@ absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Start(
 
   std::unique_ptr<ServerProcess> p(new ServerProcess());
   p->log_path_ = dir + "/diverlinkd.log";
-  p->pid_ = Spawn(args, p->log_path_);
+  p->pid_ = Spawn(DiverlinkdPath(), args, p->log_path_);
   const absl::Time deadline = absl::Now() + absl::Seconds(20);
   while (absl::Now() < deadline) {
     const std::string port = ReadFile(port_file);
@@ -126,12 +127,18 @@ int ServerProcess::Stop(absl::Duration timeout) {
 
 std::string ServerProcess::Log() const { return ReadFile(log_path_); }
 
-ExitResult RunDiverlinkdToExit(const std::vector<std::string>& args,
-                               absl::Duration timeout) {
-  const std::string log_path = MakeTempDir() + "/diverlinkd.log";
-  const pid_t pid = Spawn(args, log_path);
+ExitResult RunToExit(const std::string& program,
+                     const std::vector<std::string>& args,
+                     absl::Duration timeout) {
+  const std::string log_path = MakeTempDir() + "/program.log";
+  const pid_t pid = Spawn(program, args, log_path);
   const int code = WaitForExit(pid, timeout);
   return {code, ReadFile(log_path)};
+}
+
+ExitResult RunDiverlinkdToExit(const std::vector<std::string>& args,
+                               absl::Duration timeout) {
+  return RunToExit(DiverlinkdPath(), args, timeout);
 }
 
 }  // namespace diverlink::testing

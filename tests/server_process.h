@@ -61,6 +61,12 @@ struct ExitResult {
   std::string log;
 };
 
+// Runs `program` with `args` until it exits; its stdout and stderr are the
+// log. The exit code is -1 (after SIGKILL) when it outlives `timeout`.
+ExitResult RunToExit(const std::string& program,
+                     const std::vector<std::string>& args,
+                     absl::Duration timeout);
+
 // Runs diverlinkd with `args` until it exits (for start-up failures).
 ExitResult RunDiverlinkdToExit(const std::vector<std::string>& args,
                                absl::Duration timeout);

@@ -209,4 +209,13 @@ AquaCommand Controller::Tick(absl::Time now) {
   return out;
 }
 
+AquaCommand Controller::Stop(absl::Time now) {
+  AquaCommand out;
+  out.time = now;
+  out.sequence = ++sequence_;
+  last_command_ = out;
+  last_tick_ = now;
+  return out;
+}
+
 }  // namespace diverlink::pilot

@@ -45,6 +45,9 @@ class Controller {
   // One control tick: the command to send at `now` (times increase).
   AquaCommand Tick(absl::Time now);
 
+  // The last command, sent when the pilot stops: hover, next in sequence.
+  AquaCommand Stop(absl::Time now);
+
   const Activity& activity() const { return activity_; }
   const VisualServo& servo() const { return servo_; }
   // The box followed on the last result, if a diver was seen.

@@ -45,8 +45,10 @@ class DirectorySource : public FrameSource {
     }
     const size_t i = next_++;
     CapturedFrame f;
-    f.bgr = cv::imread(files_[i], cv::IMREAD_COLOR);
     f.time = start_ + absl::Seconds(static_cast<double>(i) / fps_);
+    // Played in real time, as the camera would have delivered them.
+    absl::SleepFor(f.time - absl::Now());
+    f.bgr = cv::imread(files_[i], cv::IMREAD_COLOR);
     if (f.bgr.empty()) {
       return absl::DataLossError(
           absl::StrCat("cannot decode ", files_[i], " as an image"));
@@ -76,11 +78,15 @@ class CaptureSource : public FrameSource {
       if (file_) return absl::OutOfRangeError("end of " + name_);
       return absl::UnavailableError(name_ + " delivered no frame");
     }
-    // A file's frames keep their own spacing; a camera's are stamped now.
-    f.time =
-        file_
-            ? start_ + absl::Milliseconds(capture_->get(cv::CAP_PROP_POS_MSEC))
-            : absl::Now();
+    // A file's frames keep their own spacing and play in real time; a
+    // camera's are stamped now.
+    if (file_) {
+      f.time =
+          start_ + absl::Milliseconds(capture_->get(cv::CAP_PROP_POS_MSEC));
+      absl::SleepFor(f.time - absl::Now());
+    } else {
+      f.time = absl::Now();
+    }
     return f;
   }
 

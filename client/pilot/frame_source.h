@@ -2,7 +2,9 @@
 //
 // Where the pilot's frames come from: a V4L2 camera ("device:N"), a video
 // file ("file:PATH") or a folder of images ("dir:PATH", in the order of the
-// number in their names). The sim's camera is sim_world.h.
+// number in their names). Files and folders play in real time, so the
+// robot sees them as it would have seen the dive. The sim's camera is
+// sim_world.h.
 //
 // Not thread-safe: one reader.
 

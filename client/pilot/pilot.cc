@@ -185,7 +185,12 @@ absl::Status RunLive(const PilotConfig& config, FrameSource& source,
       absl::SleepFor(next - now);
     }
     // Leave the robot hovering.
-    link.Send(AquaCommand{}).IgnoreError();
+    AquaCommand hover;
+    {
+      absl::MutexLock lock(&mu);
+      hover = controller.Stop(absl::Now());
+    }
+    link.Send(hover).IgnoreError();
   });
 
   Snapshotter snapshots(config.snapshots().directory(), &log);

@@ -1,0 +1,149 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// diverlink-pilot as a robot runs it: the real binary plays a folder of
+// rendered frames in real time through a real diverlinkd and sends its
+// commands as UDP JSON to a listener on loopback. Checks the commands come
+// at the control rate, in sequence, whatever the camera rate, that the
+// robot is left hovering when the camera ends, and that bad settings stop
+// it before anything moves, naming the problem.
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <fstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "opencv2/imgcodecs.hpp"
+#include "sim/renderer.h"
+#include "sim/simulation.h"
+#include "tests/server_process.h"
+
+namespace diverlink {
+namespace {
+
+using ::testing::HasSubstr;
+
+const std::string kPilot =
+    std::string(DIVERLINK_BINARY_DIR) + "/client/pilot/diverlink-pilot";
+
+// A value of the one-line JSON object the UDP link sends ("key":value).
+double Field(const std::string& json, const std::string& key) {
+  const size_t at = json.find("\"" + key + "\":");
+  if (at == std::string::npos) return std::nan("");
+  const size_t start = at + key.size() + 3;
+  const size_t end = json.find_first_of(",}", start);
+  double v = std::nan("");
+  if (!absl::SimpleAtod(json.substr(start, end - start), &v)) {
+    return std::nan("");
+  }
+  return v;
+}
+
+TEST(PilotLiveTest, PlaysAFolderAndCommandsAtTheControlRate) {
+  // 25 frames of a pool swimmer at 10 fps: 2.5 s of camera.
+  auto scenario = sim::Simulation::LoadScenario(
+      DIVERLINK_SOURCE_DIR "/config/scenarios/pool-swimmer.textproto");
+  ASSERT_TRUE(scenario.ok()) << scenario.status();
+  auto simulation = sim::Simulation::Create(*scenario);
+  ASSERT_TRUE(simulation.ok());
+  sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
+  const std::string frames = testing::MakeTempDir();
+  for (int i = 0; i < 25; ++i) {
+    ASSERT_TRUE(cv::imwrite(absl::StrCat(frames, "/", i, ".jpg"),
+                            renderer.Render(simulation->At(i), i, nullptr)));
+  }
+
+  const int sock = socket(AF_INET, SOCK_DGRAM, 0);
+  ASSERT_GE(sock, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(bind(sock, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)), 0);
+  socklen_t len = sizeof(addr);
+  ASSERT_EQ(getsockname(sock, reinterpret_cast<sockaddr*>(&addr), &len), 0);
+  timeval wait{0, 200000};
+  setsockopt(sock, SOL_SOCKET, SO_RCVTIMEO, &wait, sizeof(wait));
+
+  auto server = testing::ServerProcess::Start({});
+  ASSERT_TRUE(server.ok()) << server.status();
+  const std::string log = testing::MakeTempDir() + "/pilot.jsonl";
+  std::atomic<bool> done{false};
+  testing::ExitResult exit{};
+  std::thread pilot([&] {
+    exit = testing::RunToExit(
+        kPilot,
+        {"--server=" + (*server)->address(), "--camera=dir:" + frames,
+         absl::StrCat("--link=udp:127.0.0.1:", ntohs(addr.sin_port)),
+         "--session_id=live-test", "--log=" + log, "--quiet"},
+        absl::Seconds(60));
+    done = true;
+  });
+  std::vector<std::string> datagrams;
+  char buffer[512];
+  while (!done.load()) {
+    const ssize_t n = recv(sock, buffer, sizeof(buffer), 0);
+    if (n > 0) datagrams.emplace_back(buffer, static_cast<size_t>(n));
+  }
+  pilot.join();
+  // The last datagrams may still be queued.
+  for (ssize_t n; (n = recv(sock, buffer, sizeof(buffer), 0)) > 0;) {
+    datagrams.emplace_back(buffer, static_cast<size_t>(n));
+  }
+  close(sock);
+  ASSERT_EQ(exit.exit_code, 0) << exit.log;
+
+  // 2.5 s of frames at 20 Hz: about 50 commands (start-up and the end's
+  // hover add a few), in sequence from 1.
+  ASSERT_GE(datagrams.size(), 40u) << exit.log;
+  EXPECT_LE(datagrams.size(), 80u);
+  for (size_t i = 0; i < datagrams.size(); ++i) {
+    EXPECT_EQ(Field(datagrams[i], "sequence"), static_cast<double>(i + 1))
+        << datagrams[i];
+  }
+  const double span = Field(datagrams.back(), "timestamp") -
+                      Field(datagrams.front(), "timestamp");
+  EXPECT_NEAR(static_cast<double>(datagrams.size() - 1) / span, 20.0, 3.0);
+  // Left hovering.
+  for (const char* control : {"roll", "pitch", "yaw", "heave", "speed"}) {
+    EXPECT_EQ(Field(datagrams.back(), control), 0.0) << datagrams.back();
+  }
+  std::ifstream in(log);
+  const std::string text((std::istreambuf_iterator<char>(in)),
+                         std::istreambuf_iterator<char>());
+  EXPECT_THAT(text, HasSubstr("\"event\":\"session_opened\""));
+  EXPECT_THAT(text, HasSubstr("\"task\":\"FOLLOW\""));
+  EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
+}
+
+TEST(PilotLiveTest, BadSettingsStopItBeforeAnythingMovesNamingTheProblem) {
+  const std::string dir = testing::MakeTempDir();
+  std::ofstream(dir + "/pilot.textproto") << "servo { yaw { kp: -1 } }\n";
+  auto bad_gain = testing::RunToExit(
+      kPilot, {"--config=" + dir + "/pilot.textproto"}, absl::Seconds(20));
+  EXPECT_EQ(bad_gain.exit_code, 1);
+  EXPECT_THAT(bad_gain.log, HasSubstr("servo.yaw"));
+  EXPECT_THAT(bad_gain.log, HasSubstr("kp"));
+
+  auto no_camera = testing::RunToExit(
+      kPilot, {"--camera=dir:" + dir + "/none", "--link=udp:127.0.0.1:9"},
+      absl::Seconds(20));
+  EXPECT_EQ(no_camera.exit_code, 1);
+  EXPECT_THAT(no_camera.log, HasSubstr(dir + "/none"));
+
+  auto bad_link = testing::RunToExit(kPilot, {"--link=serial:/dev/ttyS0"},
+                                     absl::Seconds(20));
+  EXPECT_EQ(bad_link.exit_code, 1);
+  EXPECT_THAT(bad_link.log, HasSubstr("serial:/dev/ttyS0"));
+}
+
+}  // namespace
+}  // namespace diverlink
