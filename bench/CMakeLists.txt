@@ -37,3 +37,8 @@ target_link_libraries(detector_bench PRIVATE diverlink_perception diverlink_sim 
 add_executable(gesture_bench gesture_bench.cc)
 target_link_libraries(gesture_bench PRIVATE diverlink_perception diverlink_sim benchmark::benchmark
                       diverlink_warnings)
+
+# The pilot: encoding a camera frame, one controller tick.
+add_executable(pilot_bench pilot_bench.cc)
+target_link_libraries(pilot_bench PRIVATE diverlink_pilot diverlink_sim benchmark::benchmark
+                      diverlink_warnings)
