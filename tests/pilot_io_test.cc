@@ -10,9 +10,11 @@
 
 #include "client/pilot/config.h"
 #include "client/pilot/frame_source.h"
+#include "client/pilot/pilot.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "opencv2/imgcodecs.hpp"
+#include "opencv2/videoio.hpp"
 #include "tests/server_process.h"
 
 namespace diverlink::pilot {
@@ -120,6 +122,61 @@ TEST(FrameSourceTest, MissingOrMisspelledSourcesAreRefusedByName) {
             absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(OpenFrameSource("rtsp://cam", 10).status().code(),
             absl::StatusCode::kInvalidArgument);
+}
+
+TEST(FrameSourceTest, AVideoFilePlaysItsFramesInRealTimeThenEnds) {
+  const std::string path = testing::MakeTempDir() + "/dive.avi";
+  {
+    // OpenCV's own MJPEG writer: no codec library needed.
+    cv::VideoWriter writer(path, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'),
+                           20, cv::Size(64, 48));
+    ASSERT_TRUE(writer.isOpened());
+    for (int i = 0; i < 4; ++i) {
+      writer.write(cv::Mat(48, 64, CV_8UC3, cv::Scalar::all(40 * i)));
+    }
+  }
+  auto source = OpenFrameSource("file:" + path, 10);
+  ASSERT_TRUE(source.ok()) << source.status();
+  std::vector<absl::Time> times;
+  for (absl::StatusOr<CapturedFrame> f; (f = (*source)->Next()).ok();) {
+    EXPECT_EQ(f->bgr.size(), cv::Size(64, 48));
+    times.push_back(f->time);
+  }
+  ASSERT_EQ(times.size(), 4u);
+  // The file's own 20 fps, not camera.fps.
+  EXPECT_EQ(times[3] - times[0], absl::Milliseconds(150));
+  EXPECT_EQ((*source)->Next().status().code(), absl::StatusCode::kOutOfRange);
+}
+
+TEST(SnapshotterTest, SavesTheStreamedJpegWhileSnappingAtMostOncePerInterval) {
+  const std::string dir = testing::MakeTempDir() + "/snaps";
+  Snapshotter snapshots(dir, nullptr);
+  Activity snapping;
+  snapping.snapshots = true;
+  Activity not_snapping;
+  const absl::Time t0 = absl::FromUnixSeconds(100);
+  EXPECT_FALSE(snapshots.Offer(not_snapping, 1, t0, 1, "jpeg-1"));
+  EXPECT_TRUE(snapshots.Offer(snapping, 1, t0, 2, "jpeg-2"));
+  EXPECT_FALSE(
+      snapshots.Offer(snapping, 1, t0 + absl::Milliseconds(500), 3, "jpeg-3"));
+  EXPECT_TRUE(snapshots.Offer(snapping, 1, t0 + absl::Seconds(1), 4, "jpeg-4"));
+  EXPECT_EQ(snapshots.saved(), 2);
+  std::ifstream saved(dir + "/frame-4.jpg", std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(saved)),
+                          std::istreambuf_iterator<char>());
+  EXPECT_EQ(bytes, "jpeg-4");
+  EXPECT_FALSE(std::ifstream(dir + "/frame-1.jpg").good());
+  EXPECT_FALSE(std::ifstream(dir + "/frame-3.jpg").good());
+}
+
+TEST(SnapshotterTest, AFolderItCannotWriteLosesTheSnapshotNotTheRun) {
+  const std::string file = testing::MakeTempDir() + "/not-a-folder";
+  std::ofstream(file) << "x";
+  Snapshotter snapshots(file, nullptr);
+  Activity snapping;
+  snapping.snapshots = true;
+  EXPECT_FALSE(snapshots.Offer(snapping, 0, absl::FromUnixSeconds(1), 1, "j"));
+  EXPECT_EQ(snapshots.saved(), 0);
 }
 
 }  // namespace
