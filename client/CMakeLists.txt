@@ -10,3 +10,4 @@ target_link_libraries(diverlink-script PRIVATE diverlink_client absl::flags absl
                       absl::flags_usage absl::strings diverlink_warnings)
 install(TARGETS diverlink-script RUNTIME DESTINATION bin)
 add_subdirectory(pilot)
+add_subdirectory(console)

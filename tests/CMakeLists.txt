@@ -99,3 +99,8 @@ add_dependencies(pilot_live_test diverlinkd diverlink-pilot)
 diverlink_test(pilot_closed_loop_test pilot_closed_loop_test.cc diverlink_pilot diverlink_test_support
   TIMEOUT 600)
 add_dependencies(pilot_closed_loop_test diverlinkd)
+
+# The operator's console: its view, and the binary against a real server.
+diverlink_test(console_view_test console_view_test.cc diverlink_console_view absl::strings)
+diverlink_test(console_test console_test.cc diverlink_client diverlink_test_support absl::strings)
+add_dependencies(console_test diverlinkd diverlink-console)

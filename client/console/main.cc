@@ -1,0 +1,191 @@
+// SPDX-License-Identifier: Apache-2.0
+//
+// diverlink-console: the topside operator's view of the robots' sessions.
+//
+//   diverlink-console [--server=HOST:PORT] list
+//   diverlink-console [--server=HOST:PORT] watch SESSION [--json]
+//   diverlink-console [--server=HOST:PORT] reset SESSION
+//   diverlink-console [--server=HOST:PORT] set-hold SESSION FRAMES
+//
+// `watch` refreshes a screen in place when standard output is a terminal,
+// and prints one line per result otherwise (or one JSON object per result
+// with --json). It ends when the session is closed or the server goes.
+
+#include <unistd.h>
+
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/time/clock.h"
+#include "client/console/view.h"
+#include "client/session_stream.h"
+#include "diverlink/v1/diverlink.grpc.pb.h"
+#include "google/protobuf/util/json_util.h"
+#include "grpcpp/grpcpp.h"
+
+ABSL_FLAG(std::string, server, "127.0.0.1:50051",
+          "diverlinkd address (host:port or unix:/path).");
+ABSL_FLAG(bool, json, false, "watch: one JSON object per result.");
+ABSL_FLAG(int, width, 0, "watch: screen width (0: the terminal's, or 80).");
+ABSL_FLAG(int, height, 0, "watch: screen height (0: the terminal's, or 24).");
+
+namespace diverlink::console {
+namespace {
+
+using client::FromGrpc;
+
+std::string Name(const std::string& id) { return "sessions/" + id; }
+
+absl::Status List(v1::DiverLink::Stub& stub) {
+  std::string token;
+  std::printf("%-20s %-12s %-9s %-8s %7s %9s  %s\n", "SESSION", "ROBOT",
+              "STATE", "DETECTOR", "FPS", "LATENCY", "DECODER");
+  do {
+    grpc::ClientContext context;
+    v1::ListSessionsRequest request;
+    request.set_page_token(token);
+    v1::ListSessionsResponse response;
+    if (absl::Status s =
+            FromGrpc(stub.ListSessions(&context, request, &response));
+        !s.ok()) {
+      return s;
+    }
+    for (const v1::Session& s : response.sessions()) {
+      const auto& latency = s.stats().mean_latency();
+      std::printf("%-20s %-12s %-9s %-8s %7.1f %7.1fms  %s (%d tokens)\n",
+                  s.session_id().c_str(), s.robot().robot_id().c_str(),
+                  v1::Session::State_Name(s.state()).c_str(),
+                  v1::DiverDetector_Name(s.pipelines().diver_detector())
+                      .substr(15)
+                      .c_str(),
+                  s.stats().frames_per_second(),
+                  latency.seconds() * 1e3 + latency.nanos() / 1e6,
+                  s.decoder().state().c_str(),
+                  s.decoder().accepted_tokens_size());
+    }
+    token = response.next_page_token();
+  } while (!token.empty());
+  return absl::OkStatus();
+}
+
+absl::Status Watch(v1::DiverLink::Stub& stub, const std::string& id) {
+  grpc::ClientContext context;
+  v1::WatchSessionRequest request;
+  request.set_name(Name(id));
+  auto reader = stub.WatchSession(&context, request);
+  const bool live = !absl::GetFlag(FLAGS_json) && isatty(STDOUT_FILENO);
+  const int width =
+      absl::GetFlag(FLAGS_width) > 0 ? absl::GetFlag(FLAGS_width) : 80;
+  const int height =
+      absl::GetFlag(FLAGS_height) > 0 ? absl::GetFlag(FLAGS_height) : 24;
+  SessionView view;
+  v1::WatchSessionResponse message;
+  absl::Time last_draw = absl::InfinitePast();
+  google::protobuf::util::JsonPrintOptions json;
+  while (reader->Read(&message)) {
+    if (message.has_session()) {
+      view.OnSession(message.session());
+      continue;
+    }
+    view.OnResult(message.result(), message.dropped_results());
+    if (absl::GetFlag(FLAGS_json)) {
+      std::string line;
+      // A FrameResult always converts; an empty object would say otherwise.
+      (void)google::protobuf::util::MessageToJsonString(message.result(), &line,
+                                                        json);
+      std::printf("%s\n", line.empty() ? "{}" : line.c_str());
+    } else if (!live) {
+      std::printf("%s\n", view.Line().c_str());
+    } else if (absl::Now() - last_draw > absl::Milliseconds(100) ||
+               message.result().has_instruction()) {
+      // Redraw in place, at most ten times a second.
+      std::string screen = "\x1b[H\x1b[2J";
+      for (const std::string& line : view.Screen(width, height - 1)) {
+        absl::StrAppend(&screen, line, "\n");
+      }
+      std::fputs(screen.c_str(), stdout);
+      last_draw = absl::Now();
+    }
+    std::fflush(stdout);
+  }
+  return FromGrpc(reader->Finish());
+}
+
+absl::Status Reset(v1::DiverLink::Stub& stub, const std::string& id) {
+  grpc::ClientContext context;
+  v1::ResetSessionRequest request;
+  request.set_name(Name(id));
+  v1::Session session;
+  if (absl::Status s = FromGrpc(stub.ResetSession(&context, request, &session));
+      !s.ok()) {
+    return s;
+  }
+  std::printf("%s: decoder reset, now %s\n", id.c_str(),
+              session.decoder().state().c_str());
+  return absl::OkStatus();
+}
+
+absl::Status SetHold(v1::DiverLink::Stub& stub, const std::string& id,
+                     const std::string& frames_text) {
+  int frames;
+  if (!absl::SimpleAtoi(frames_text, &frames) || frames < 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "set-hold: FRAMES must be a whole number of at least 1, got \"",
+        frames_text, "\""));
+  }
+  grpc::ClientContext context;
+  v1::UpdateSessionRequest request;
+  request.mutable_session()->set_name(Name(id));
+  request.mutable_session()->mutable_decoder_config()->set_hold_frames(
+      static_cast<uint32_t>(frames));
+  request.mutable_update_mask()->add_paths("decoder_config.hold_frames");
+  v1::Session session;
+  if (absl::Status s =
+          FromGrpc(stub.UpdateSession(&context, request, &session));
+      !s.ok()) {
+    return s;
+  }
+  std::printf("%s: a token is now accepted after %u frames\n", id.c_str(),
+              session.decoder_config().hold_frames());
+  return absl::OkStatus();
+}
+
+absl::Status Run(const std::vector<char*>& args) {
+  const std::string usage =
+      "usage: diverlink-console [--server=ADDR] list | watch SESSION [--json] "
+      "| reset SESSION | set-hold SESSION FRAMES";
+  if (args.size() < 2) return absl::InvalidArgumentError(usage);
+  const std::string command = args[1];
+  auto stub = v1::DiverLink::NewStub(grpc::CreateChannel(
+      absl::GetFlag(FLAGS_server), grpc::InsecureChannelCredentials()));
+  if (command == "list" && args.size() == 2) return List(*stub);
+  if (command == "watch" && args.size() == 3) return Watch(*stub, args[2]);
+  if (command == "reset" && args.size() == 3) return Reset(*stub, args[2]);
+  if (command == "set-hold" && args.size() == 4) {
+    return SetHold(*stub, args[2], args[3]);
+  }
+  return absl::InvalidArgumentError(usage);
+}
+
+}  // namespace
+}  // namespace diverlink::console
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage(
+      "The topside operator's view of diverlinkd's sessions: list, watch, "
+      "reset, set-hold.");
+  const std::vector<char*> args = absl::ParseCommandLine(argc, argv);
+  const absl::Status status = diverlink::console::Run(args);
+  if (!status.ok()) {
+    std::fprintf(stderr, "diverlink-console: %s\n", status.ToString().c_str());
+    return 1;
+  }
+  return 0;
+}
