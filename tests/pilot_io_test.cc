@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "client/pilot/closed_loop.h"
 #include "client/pilot/config.h"
 #include "client/pilot/frame_source.h"
 #include "client/pilot/pilot.h"
@@ -177,6 +178,25 @@ TEST(SnapshotterTest, AFolderItCannotWriteLosesTheSnapshotNotTheRun) {
   snapping.snapshots = true;
   EXPECT_FALSE(snapshots.Offer(snapping, 0, absl::FromUnixSeconds(1), 1, "j"));
   EXPECT_EQ(snapshots.saved(), 0);
+}
+
+TEST(ClosedLoopReportTest, TheSummaryStatesEveryFigure) {
+  ClosedLoopReport r;
+  r.follow_frames = 1200;
+  r.centred_share = 0.992;
+  r.size_share = 0.521;
+  r.kept_up_share = 0.99;
+  r.detected_share = 0.977;
+  r.mean_server_ms = 16.84;
+  r.instructions.emplace_back().set_text("STOP HOVER 50s GO");
+  r.hover_s = 50;
+  r.hover_start_s = 127.6;
+  r.hover_drift_m = 0.0004;
+  EXPECT_EQ(ClosedLoopSummary(r),
+            "1200 follow frames: centred 99.2 %, size within 30 % 52.1 %, "
+            "kept up 99.0 %, detected 97.7 %; server 16.8 ms/frame; "
+            "instructions [STOP HOVER 50s GO]; hover 50.0 s from 127.6 s, "
+            "drift 0.000 m");
 }
 
 }  // namespace

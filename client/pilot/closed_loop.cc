@@ -122,6 +122,8 @@ absl::StatusOr<ClosedLoopReport> RunClosedLoop(const PilotConfig& config,
   v1::Frame frame;
   double next_tick_s = 0;
   int unreachable = 0;
+  double server_ms = 0;
+  int results = 0;
 
   // Control ticks (and the results due by then) up to `until_s`.
   auto run_ticks = [&](double until_s) {
@@ -129,6 +131,10 @@ absl::StatusOr<ClosedLoopReport> RunClosedLoop(const PilotConfig& config,
       while (!pending.empty() && pending.front().arrival_s <= next_tick_s) {
         controller.OnResult(pending.front().result,
                             at(pending.front().arrival_s));
+        const google::protobuf::Duration& spent =
+            pending.front().result.timings().total();
+        server_ms += spent.seconds() * 1e3 + spent.nanos() / 1e6;
+        ++results;
         const uint64_t seq = pending.front().result.sequence();
         if (seq >= 1 && seq <= report.records.size()) {
           FrameRecord& r = report.records[seq - 1];
@@ -214,6 +220,7 @@ absl::StatusOr<ClosedLoopReport> RunClosedLoop(const PilotConfig& config,
     if (std::abs(r.true_size / target - 1.0) <= 0.3) ++sized;
   }
   report.frames = static_cast<int>(report.records.size());
+  report.mean_server_ms = results ? server_ms / results : 0;
   report.follow_frames = counted;
   report.centred_share = counted ? static_cast<double>(centred) / counted : 0;
   report.size_share = counted ? static_cast<double>(sized) / counted : 0;
@@ -351,11 +358,11 @@ std::string ClosedLoopSummary(const ClosedLoopReport& r) {
   }
   return absl::StrFormat(
       "%d follow frames: centred %.1f %%, size within 30 %% %.1f %%, "
-      "kept up %.1f %%, detected %.1f %%; instructions [%s]; hover %.1f s "
-      "from %.1f s, drift %.3f m",
+      "kept up %.1f %%, detected %.1f %%; server %.1f ms/frame; "
+      "instructions [%s]; hover %.1f s from %.1f s, drift %.3f m",
       r.follow_frames, 100 * r.centred_share, 100 * r.size_share,
-      100 * r.kept_up_share, 100 * r.detected_share, instructions, r.hover_s,
-      r.hover_start_s, r.hover_drift_m);
+      100 * r.kept_up_share, 100 * r.detected_share, r.mean_server_ms,
+      instructions, r.hover_s, r.hover_start_s, r.hover_drift_m);
 }
 
 }  // namespace diverlink::pilot

@@ -64,6 +64,8 @@ struct ClosedLoopReport {
   // left far behind can stay centred, shrinking, in clear water).
   double kept_up_share = 0;
   double detected_share = 0;  // Frames where the server saw the diver.
+  // The server's mean time per frame (its timings.total), milliseconds.
+  double mean_server_ms = 0;
   std::vector<v1::Instruction> instructions;
   // The first instruction's hover: when it began (sim seconds; -1: never)
   // and how long it lasted, and how far the robot drifted meanwhile.
