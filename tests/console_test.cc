@@ -172,7 +172,7 @@ TEST_F(ConsoleTest, TheLiveViewFitsAnEightyByTwentyFourTerminal) {
   EXPECT_TRUE((*stream)->Finish().ok());
 }
 
-TEST_F(ConsoleTest, ListsSessionsChangesTheHoldAndResetsTheDecoder) {
+TEST_F(ConsoleTest, ListsChangesTheHoldResetsAndClosesSessions) {
   v1::OpenSession open;
   open.set_session_id("console-ops");
   open.mutable_robot()->set_robot_id("aqua-9");
@@ -197,7 +197,16 @@ TEST_F(ConsoleTest, ListsSessionsChangesTheHoldAndResetsTheDecoder) {
   const testing::ExitResult reset = Console({"reset", "console-ops"});
   ASSERT_EQ(reset.exit_code, 0) << reset.log;
   EXPECT_EQ(Get("console-ops").decoder().accepted_tokens_size(), 0);
-  EXPECT_TRUE((*stream)->Finish().ok());
+
+  const testing::ExitResult close = Console({"close", "console-ops"});
+  ASSERT_EQ(close.exit_code, 0) << close.log;
+  grpc::ClientContext context;
+  v1::GetSessionRequest request;
+  request.set_name("sessions/console-ops");
+  v1::Session gone;
+  EXPECT_EQ(stub_->GetSession(&context, request, &gone).error_code(),
+            grpc::StatusCode::NOT_FOUND);
+  EXPECT_FALSE((*stream)->Finish().ok());  // The server ended the stream.
 }
 
 TEST_F(ConsoleTest, BadRequestsEndWithAClearErrorAndChangeNothing) {

@@ -6,6 +6,7 @@
 //   diverlink-console [--server=HOST:PORT] watch SESSION [--json]
 //   diverlink-console [--server=HOST:PORT] reset SESSION
 //   diverlink-console [--server=HOST:PORT] set-hold SESSION FRAMES
+//   diverlink-console [--server=HOST:PORT] close SESSION
 //
 // `watch` refreshes a screen in place when standard output is a terminal,
 // and prints one line per result otherwise (or one JSON object per result
@@ -157,10 +158,23 @@ absl::Status SetHold(v1::DiverLink::Stub& stub, const std::string& id,
   return absl::OkStatus();
 }
 
+absl::Status Close(v1::DiverLink::Stub& stub, const std::string& id) {
+  grpc::ClientContext context;
+  v1::CloseSessionRequest request;
+  request.set_name(Name(id));
+  google::protobuf::Empty empty;
+  if (absl::Status s = FromGrpc(stub.CloseSession(&context, request, &empty));
+      !s.ok()) {
+    return s;
+  }
+  std::printf("%s: closed\n", id.c_str());
+  return absl::OkStatus();
+}
+
 absl::Status Run(const std::vector<char*>& args) {
   const std::string usage =
       "usage: diverlink-console [--server=ADDR] list | watch SESSION [--json] "
-      "| reset SESSION | set-hold SESSION FRAMES";
+      "| reset SESSION | set-hold SESSION FRAMES | close SESSION";
   if (args.size() < 2) return absl::InvalidArgumentError(usage);
   const std::string command = args[1];
   auto stub = v1::DiverLink::NewStub(grpc::CreateChannel(
@@ -168,6 +182,7 @@ absl::Status Run(const std::vector<char*>& args) {
   if (command == "list" && args.size() == 2) return List(*stub);
   if (command == "watch" && args.size() == 3) return Watch(*stub, args[2]);
   if (command == "reset" && args.size() == 3) return Reset(*stub, args[2]);
+  if (command == "close" && args.size() == 3) return Close(*stub, args[2]);
   if (command == "set-hold" && args.size() == 4) {
     return SetHold(*stub, args[2], args[3]);
   }
@@ -180,7 +195,7 @@ absl::Status Run(const std::vector<char*>& args) {
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "The topside operator's view of diverlinkd's sessions: list, watch, "
-      "reset, set-hold.");
+      "reset, set-hold, close.");
   const std::vector<char*> args = absl::ParseCommandLine(argc, argv);
   const absl::Status status = diverlink::console::Run(args);
   if (!status.ok()) {
