@@ -12,8 +12,10 @@
 #ifndef DIVERLINK_CLIENT_PILOT_CONTROLLER_H_
 #define DIVERLINK_CLIENT_PILOT_CONTROLLER_H_
 
+#include <map>
 #include <memory>
 #include <optional>
+#include <string>
 
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
