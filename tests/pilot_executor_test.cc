@@ -243,9 +243,20 @@ TEST_F(ExecutorTest, RefusesWhatItCannotRunWholeAndKeepsGoing) {
                     At(4))
           .code(),
       absl::StatusCode::kInvalidArgument);
-  EXPECT_THAT(recorder_.instructions,
-              ::testing::ElementsAre("STOP DOWN GO", "bad refused",
-                                     "MENU 3 refused", "p9 refused"));
+  // An unknown action refuses the whole instruction, its valid PARAM too.
+  EXPECT_EQ(executor_
+                ->Execute(Make(5, "CONTD",
+                               {{"PARAM", -1, -1, 0, "INCREASE"},
+                                {"PARAM", -1, -1, 1, "DOUBLE"}},
+                               "double"),
+                          At(5))
+                .code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_DOUBLE_EQ(parameters_->Get("target_size"), target);
+  EXPECT_THAT(
+      recorder_.instructions,
+      ::testing::ElementsAre("STOP DOWN GO", "bad refused", "MENU 3 refused",
+                             "p9 refused", "double refused"));
 }
 
 TEST(ParametersTest, BindingRefusesBadTablesNamingTheEntry) {

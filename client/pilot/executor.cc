@@ -173,6 +173,11 @@ InstructionExecutor::Plan(const v1::Instruction& in) const {
         return absl::InvalidArgumentError(absl::StrCat(
             "PARAM ", clause.parameter(), ": no parameter has that number"));
       }
+      const std::string& action = clause.action();
+      if (action != "INCREASE" && action != "DECREASE" && action != "DEFAULT") {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "PARAM ", clause.parameter(), ": unknown action \"", action, "\""));
+      }
       // Applied by Execute; takes no time.
     } else if (Task_Parse(name, &task) && task != FORWARD &&
                task != TASK_UNSPECIFIED) {
@@ -209,7 +214,7 @@ absl::Status InstructionExecutor::Execute(const v1::Instruction& in,
     if (clause.task() != "PARAM") continue;
     absl::StatusOr<double> value =
         parameters_->Apply(clause.parameter(), clause.action());
-    if (!value.ok()) return value.status();  // Checked by Plan but the action.
+    if (!value.ok()) return value.status();  // Plan checked number and action.
     if (listener_) {
       listener_->OnParameter(now, clause.parameter(),
                              parameters_->SettingOf(clause.parameter()),
