@@ -10,6 +10,7 @@
 
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "common/proto_time.h"
 #include "diverlink/v1/diverlink.pb.h"
 #include "fsm/decoder.h"
 #include "google/protobuf/duration.pb.h"
@@ -19,10 +20,9 @@
 
 namespace diverlink::server {
 
-absl::Time FromProto(const google::protobuf::Timestamp& t);
-absl::Duration FromProto(const google::protobuf::Duration& d);
-void ToProto(absl::Time t, google::protobuf::Timestamp& out);
-void ToProto(absl::Duration d, google::protobuf::Duration& out);
+// Times (common/proto_time.h), beside this file's overloads.
+using ::diverlink::FromProto;
+using ::diverlink::ToProto;
 
 // The decoder's observation for a client token: nullopt when a hand is
 // unseen (GESTURE_UNSPECIFIED). INVALID_ARGUMENT for a value outside the

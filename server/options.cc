@@ -6,16 +6,13 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "common/proto_time.h"
 #include "common/textproto.h"
 #include "perception/hand_regions.h"
 #include "server/config.pb.h"
 
 namespace diverlink::server {
 namespace {
-
-absl::Duration FromProto(const google::protobuf::Duration& d) {
-  return absl::Seconds(d.seconds()) + absl::Nanoseconds(d.nanos());
-}
 
 // A path from the config file, relative to the file's folder `dir`.
 std::string Resolve(const std::filesystem::path& dir, const std::string& path) {

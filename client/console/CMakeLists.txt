@@ -3,10 +3,10 @@
 add_library(diverlink_console_view STATIC view.cc)
 target_include_directories(diverlink_console_view PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_console_view PUBLIC diverlink_api_proto absl::time
-                      PRIVATE absl::strings absl::str_format diverlink_warnings)
+                      PRIVATE diverlink_common absl::strings absl::str_format diverlink_warnings)
 
 add_executable(diverlink-console main.cc)
-target_link_libraries(diverlink-console PRIVATE diverlink_console_view diverlink_client
+target_link_libraries(diverlink-console PRIVATE diverlink_console_view diverlink_client diverlink_common
                       absl::flags absl::flags_parse absl::flags_usage absl::strings
                       absl::str_format diverlink_warnings)
 install(TARGETS diverlink-console RUNTIME DESTINATION bin)

@@ -27,6 +27,7 @@
 #include "absl/time/clock.h"
 #include "client/console/view.h"
 #include "client/session_stream.h"
+#include "common/proto_time.h"
 #include "diverlink/v1/diverlink.grpc.pb.h"
 #include "google/protobuf/util/json_util.h"
 #include "grpcpp/grpcpp.h"
@@ -59,17 +60,16 @@ absl::Status List(v1::DiverLink::Stub& stub) {
       return s;
     }
     for (const v1::Session& s : response.sessions()) {
-      const auto& latency = s.stats().mean_latency();
-      std::printf("%-20s %-12s %-9s %-8s %7.1f %7.1fms  %s (%d tokens)\n",
-                  s.session_id().c_str(), s.robot().robot_id().c_str(),
-                  v1::Session::State_Name(s.state()).c_str(),
-                  v1::DiverDetector_Name(s.pipelines().diver_detector())
-                      .substr(15)
-                      .c_str(),
-                  s.stats().frames_per_second(),
-                  latency.seconds() * 1e3 + latency.nanos() / 1e6,
-                  s.decoder().state().c_str(),
-                  s.decoder().accepted_tokens_size());
+      std::printf(
+          "%-20s %-12s %-9s %-8s %7.1f %7.1fms  %s (%d tokens)\n",
+          s.session_id().c_str(), s.robot().robot_id().c_str(),
+          v1::Session::State_Name(s.state()).c_str(),
+          v1::DiverDetector_Name(s.pipelines().diver_detector())
+              .substr(15)
+              .c_str(),
+          s.stats().frames_per_second(),
+          absl::ToDoubleMilliseconds(FromProto(s.stats().mean_latency())),
+          s.decoder().state().c_str(), s.decoder().accepted_tokens_size());
     }
     token = response.next_page_token();
   } while (!token.empty());

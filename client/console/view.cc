@@ -8,16 +8,13 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "common/proto_time.h"
 
 namespace diverlink::console {
 namespace {
 
 // At most this many instructions are kept for the screen.
 constexpr size_t kInstructionsKept = 8;
-
-absl::Time FromProto(const google::protobuf::Timestamp& t) {
-  return absl::FromUnixSeconds(t.seconds()) + absl::Nanoseconds(t.nanos());
-}
 
 std::string Clock(absl::Time t) {
   return absl::FormatTime("%H:%M:%S", t, absl::UTCTimeZone());
@@ -120,12 +117,12 @@ std::vector<std::string> SessionView::Screen(int width, int height) const {
           session_.robot().robot_id(),
           absl::AsciiStrToLower(v1::Session::State_Name(session_.state())),
           Detector(session_.pipelines())),
-      absl::StrFormat("frame %d  results %d  server %.1f ms  dropped %d  "
-                      "rejected %d",
-                      last_.sequence(), results_,
-                      last_.timings().total().seconds() * 1e3 +
-                          last_.timings().total().nanos() / 1e6,
-                      dropped_, rejected_),
+      absl::StrFormat(
+          "frame %d  results %d  server %.1f ms  dropped %d  "
+          "rejected %d",
+          last_.sequence(), results_,
+          absl::ToDoubleMilliseconds(FromProto(last_.timings().total())),
+          dropped_, rejected_),
       "",
       "diver    " + Divers(last_),
       "hands    " + Hands(last_),

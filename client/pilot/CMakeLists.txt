@@ -9,7 +9,7 @@ add_library(diverlink_pilot_control STATIC pid.cc servo.cc executor.cc controlle
 target_include_directories(diverlink_pilot_control PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_pilot_control
   PUBLIC diverlink_pilot_config_proto diverlink_api_proto absl::status absl::statusor absl::time
-  PRIVATE absl::strings diverlink_warnings)
+  PRIVATE diverlink_common absl::strings diverlink_warnings)
 
 # The defaults, config/pilot.textproto, embedded so the binary needs no file.
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/config/pilot.textproto)
@@ -29,14 +29,14 @@ target_include_directories(diverlink_pilot PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_pilot
   PUBLIC diverlink_pilot_control diverlink_pilot_config diverlink_client diverlink_sim
          ${OpenCV_LIBS} absl::synchronization
-  PRIVATE absl::strings absl::str_format diverlink_warnings)
+  PRIVATE diverlink_common absl::strings absl::str_format diverlink_warnings)
 
 # The robot links: UDP JSON always, ROS 1 when built with it.
 include(udp.cmake)
 include(ros.cmake)
 
 add_executable(diverlink-pilot main.cc)
-target_link_libraries(diverlink-pilot PRIVATE diverlink_pilot diverlink_pilot_udp
+target_link_libraries(diverlink-pilot PRIVATE diverlink_pilot diverlink_pilot_udp diverlink_common
                       absl::flags absl::flags_parse absl::flags_usage absl::strings diverlink_warnings)
 if(TARGET diverlink_pilot_ros)
   target_link_libraries(diverlink-pilot PRIVATE diverlink_pilot_ros)

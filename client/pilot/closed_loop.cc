@@ -11,6 +11,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "common/proto_time.h"
 #include "opencv2/imgcodecs.hpp"
 #include "opencv2/imgproc.hpp"
 
@@ -131,9 +132,8 @@ absl::StatusOr<ClosedLoopReport> RunClosedLoop(const PilotConfig& config,
       while (!pending.empty() && pending.front().arrival_s <= next_tick_s) {
         controller.OnResult(pending.front().result,
                             at(pending.front().arrival_s));
-        const google::protobuf::Duration& spent =
-            pending.front().result.timings().total();
-        server_ms += spent.seconds() * 1e3 + spent.nanos() / 1e6;
+        server_ms += absl::ToDoubleMilliseconds(
+            FromProto(pending.front().result.timings().total()));
         ++results;
         const uint64_t seq = pending.front().result.sequence();
         if (seq >= 1 && seq <= report.records.size()) {

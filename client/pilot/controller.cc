@@ -7,13 +7,10 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "common/proto_time.h"
 
 namespace diverlink::pilot {
 namespace {
-
-absl::Duration FromProto(const google::protobuf::Duration& d) {
-  return absl::Seconds(d.seconds()) + absl::Nanoseconds(d.nanos());
-}
 
 PidGains GainsFrom(const PidConfig& c) {
   PidGains g;
@@ -24,10 +21,6 @@ PidGains GainsFrom(const PidConfig& c) {
   g.output_min = c.output_min();
   g.output_max = c.output_max();
   return g;
-}
-
-absl::Time FromProto(const google::protobuf::Timestamp& t) {
-  return absl::FromUnixSeconds(t.seconds()) + absl::Nanoseconds(t.nanos());
 }
 
 // Moves `from` towards `to` by at most `step`.

@@ -6,14 +6,14 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "common/proto_time.h"
 
 namespace diverlink::pilot {
 namespace {
 
 std::optional<absl::Duration> ClauseDuration(const v1::Clause& clause) {
   if (!clause.has_duration()) return std::nullopt;
-  return absl::Seconds(clause.duration().seconds()) +
-         absl::Nanoseconds(clause.duration().nanos());
+  return FromProto(clause.duration());
 }
 
 std::string WithDuration(std::string text,
@@ -157,10 +157,7 @@ InstructionExecutor::Plan(const v1::Instruction& in) const {
       for (int i = 0; i < p.step_size(); ++i) {
         const Program::Step& step = p.step(i);
         std::optional<absl::Duration> d;
-        if (step.has_duration()) {
-          d = absl::Seconds(step.duration().seconds()) +
-              absl::Nanoseconds(step.duration().nanos());
-        }
+        if (step.has_duration()) d = FromProto(step.duration());
         plan.push_back(
             {step.task(), d, false, false,
              WithDuration(absl::StrCat("EXEC ", p.number(), " (", p.name(),

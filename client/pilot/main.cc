@@ -31,6 +31,7 @@
 #include "client/pilot/session_link.h"
 #include "client/pilot/sim_world.h"
 #include "client/pilot/udp_aqua_link.h"
+#include "common/proto_time.h"
 #include "grpcpp/grpcpp.h"
 #ifdef DIVERLINK_HAVE_ROS
 #include "client/pilot/ros_aqua_link.h"
@@ -91,10 +92,6 @@ v1::OpenSession OpenRequest(const PilotConfig& config) {
   *open.mutable_pipelines() = config.server().pipelines();
   *open.mutable_decoder() = config.server().decoder();
   return open;
-}
-
-absl::Duration FromProto(const google::protobuf::Duration& d) {
-  return absl::Seconds(d.seconds()) + absl::Nanoseconds(d.nanos());
 }
 
 absl::Status Run() {

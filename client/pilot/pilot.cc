@@ -9,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/time/clock.h"
+#include "common/proto_time.h"
 #include "opencv2/imgcodecs.hpp"
 #include "opencv2/imgproc.hpp"
 
@@ -63,10 +64,7 @@ void EncodeFrame(const cv::Mat& image, const CameraConfig& camera,
       {cv::IMWRITE_JPEG_QUALITY, static_cast<int>(camera.jpeg_quality())});
   frame.Clear();
   frame.set_sequence(sequence);
-  const int64_t nanos = absl::ToUnixNanos(capture_time);
-  frame.mutable_capture_time()->set_seconds(nanos / 1000000000);
-  frame.mutable_capture_time()->set_nanos(
-      static_cast<int32_t>(nanos % 1000000000));
+  ToProto(capture_time, *frame.mutable_capture_time());
   v1::Image* img = frame.mutable_image();
   img->set_encoding(v1::Image::JPEG);
   img->set_data(scratch.data(), scratch.size());

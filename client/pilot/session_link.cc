@@ -50,7 +50,7 @@ absl::Status SessionLink::Connect() {
   stream_ = std::move(*stream);
   open_.set_session_id(stream_->opened().session().session_id());
   backoff_ = policy_.initial;
-  if (opens_++ > 0) ++reconnects_;
+  ++opens_;
   if (on_opened_) on_opened_(stream_->opened());
   return absl::OkStatus();
 }

@@ -49,7 +49,7 @@ class SessionLink {
   // The session id the server uses (the configured one, or the one it
   // chose); empty before the first open.
   const std::string& session_id() const { return open_.session_id(); }
-  int reconnects() const { return reconnects_; }
+  int reconnects() const { return opens_ > 0 ? opens_ - 1 : 0; }
 
   // Ends the stream cleanly (the session stays on the server until its TTL).
   absl::Status Close();
@@ -67,7 +67,6 @@ class SessionLink {
   absl::Duration backoff_;
   absl::Time next_attempt_ = absl::InfinitePast();
   int opens_ = 0;
-  int reconnects_ = 0;
 };
 
 }  // namespace diverlink::pilot
