@@ -53,7 +53,10 @@ ServoSettings ServoSettingsFrom(const PilotConfig& c) {
 }
 
 Controller::Controller(const PilotConfig& config, const ServoSettings& servo)
-    : config_(config), parameters_(TunableSettings(config)), servo_(servo) {}
+    : config_(config),
+      watchdog_(FromProto(config.servo().watchdog())),
+      parameters_(TunableSettings(config)),
+      servo_(servo) {}
 
 absl::StatusOr<std::unique_ptr<Controller>> Controller::Create(
     const PilotConfig& config, InstructionExecutor::Listener* listener) {
@@ -180,8 +183,7 @@ AquaCommand Controller::Wanted(absl::Time now) {
 AquaCommand Controller::Tick(absl::Time now) {
   activity_ = executor_->At(now);
   AquaCommand out;
-  const absl::Duration watchdog = FromProto(config_.servo().watchdog());
-  watchdog_tripped_ = !last_result_ || now - *last_result_ > watchdog;
+  watchdog_tripped_ = !last_result_ || now - *last_result_ > watchdog_;
   if (!watchdog_tripped_) {
     const AquaCommand want = Wanted(now);
     const double dt =
@@ -195,20 +197,19 @@ AquaCommand Controller::Tick(absl::Time now) {
     out.speed = Slew(last_command_.speed, want.speed, step);
   }
   // Tripped: hover at once, not slewed; the link or the server is gone.
-  last_tick_ = now;
-  out.time = now;
-  out.sequence = ++sequence_;
-  last_command_ = out;
-  return out;
+  return Issue(out, now);
 }
 
 AquaCommand Controller::Stop(absl::Time now) {
-  AquaCommand out;
-  out.time = now;
-  out.sequence = ++sequence_;
-  last_command_ = out;
+  return Issue(AquaCommand{}, now);
+}
+
+AquaCommand Controller::Issue(AquaCommand command, absl::Time now) {
+  command.time = now;
+  command.sequence = ++sequence_;
+  last_command_ = command;
   last_tick_ = now;
-  return out;
+  return command;
 }
 
 }  // namespace diverlink::pilot

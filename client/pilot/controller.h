@@ -64,9 +64,13 @@ class Controller {
  private:
   Controller(const PilotConfig& config, const ServoSettings& servo);
   AquaCommand Wanted(absl::Time now);
+  // Stamps `command` with `now` and the next sequence number, as the last
+  // command sent.
+  AquaCommand Issue(AquaCommand command, absl::Time now);
   void SyncParameters();
 
   PilotConfig config_;
+  absl::Duration watchdog_;
   Parameters parameters_;
   VisualServo servo_;
   std::optional<InstructionExecutor> executor_;
