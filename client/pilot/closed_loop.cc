@@ -130,12 +130,12 @@ absl::StatusOr<ClosedLoopReport> RunClosedLoop(const PilotConfig& config,
   auto run_ticks = [&](double until_s) {
     while (next_tick_s <= until_s) {
       while (!pending.empty() && pending.front().arrival_s <= next_tick_s) {
-        controller.OnResult(pending.front().result,
-                            at(pending.front().arrival_s));
-        server_ms += absl::ToDoubleMilliseconds(
-            FromProto(pending.front().result.timings().total()));
+        const v1::FrameResult& result = pending.front().result;
+        controller.OnResult(result, at(pending.front().arrival_s));
+        server_ms +=
+            absl::ToDoubleMilliseconds(FromProto(result.timings().total()));
         ++results;
-        const uint64_t seq = pending.front().result.sequence();
+        const uint64_t seq = result.sequence();
         if (seq >= 1 && seq <= report.records.size()) {
           FrameRecord& r = report.records[seq - 1];
           r.detected = controller.followed().has_value();
@@ -146,8 +146,8 @@ absl::StatusOr<ClosedLoopReport> RunClosedLoop(const PilotConfig& config,
             r.size = e.size;
           }
         }
-        if (pending.front().result.has_instruction()) {
-          report.instructions.push_back(pending.front().result.instruction());
+        if (result.has_instruction()) {
+          report.instructions.push_back(result.instruction());
         }
         pending.pop_front();
       }
