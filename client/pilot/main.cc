@@ -136,9 +136,7 @@ absl::Status Run() {
                 ",\"resumed\":", opened.resumed() ? "true" : "false"));
       },
       [&events](const absl::Status& why) {
-        events.Event(
-            absl::Now(), "link_dropped",
-            absl::StrCat("\"error\":", JsonString(std::string(why.message()))));
+        events.Failure(absl::Now(), "link_dropped", why);
       });
 
   const std::string& source = config.camera().source();

@@ -22,7 +22,7 @@ std::string TimeText(absl::Time t) {
 
 }  // namespace
 
-std::string JsonString(const std::string& text) {
+std::string JsonString(absl::string_view text) {
   std::string out = "\"";
   for (char c : text) {
     switch (c) {
@@ -100,6 +100,11 @@ void PilotLog::Event(absl::Time time, const std::string& kind,
   }
 }
 
+void PilotLog::Failure(absl::Time time, const std::string& kind,
+                       const absl::Status& error) {
+  Event(time, kind, absl::StrCat("\"error\":", JsonString(error.message())));
+}
+
 void PilotLog::OnInstruction(absl::Time time, const v1::Instruction& in,
                              const absl::Status& outcome) {
   Event(time, outcome.ok() ? "instruction" : "instruction_refused",
@@ -107,8 +112,7 @@ void PilotLog::OnInstruction(absl::Time time, const v1::Instruction& in,
             "\"id\":", in.instruction_id(), ",\"text\":", JsonString(in.text()),
             outcome.ok()
                 ? ""
-                : absl::StrCat(",\"error\":",
-                               JsonString(std::string(outcome.message())))));
+                : absl::StrCat(",\"error\":", JsonString(outcome.message()))));
 }
 
 void PilotLog::OnActivity(absl::Time time, const Activity& a) {
@@ -170,9 +174,7 @@ absl::Status RunLive(const PilotConfig& config, FrameSource& source,
       if (absl::Status s = link.Send(command); !s.ok()) {
         // Logged once per run of failures, not at 20 Hz.
         if (failures++ == 0) {
-          log.Event(
-              absl::Now(), "link_error",
-              absl::StrCat("\"error\":", JsonString(std::string(s.message()))));
+          log.Failure(absl::Now(), "link_error", s);
         }
       } else {
         failures = 0;
@@ -200,10 +202,7 @@ absl::Status RunLive(const PilotConfig& config, FrameSource& source,
     absl::StatusOr<CapturedFrame> captured = source.Next();
     if (absl::IsOutOfRange(captured.status())) break;
     if (absl::IsDataLoss(captured.status())) {
-      log.Event(
-          absl::Now(), "frame_skipped",
-          absl::StrCat("\"error\":",
-                       JsonString(std::string(captured.status().message()))));
+      log.Failure(absl::Now(), "frame_skipped", captured.status());
       continue;
     }
     if (!captured.ok()) {

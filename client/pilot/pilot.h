@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/strings/string_view.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "client/pilot/aqua_link.h"
@@ -49,6 +50,9 @@ class PilotLog : public InstructionExecutor::Listener {
   // rest of the JSON object, already encoded ("" for none).
   void Event(absl::Time time, const std::string& kind,
              const std::string& fields);
+  // An event whose one field is "error": the status's message.
+  void Failure(absl::Time time, const std::string& kind,
+               const absl::Status& error);
 
   void OnInstruction(absl::Time time, const v1::Instruction& in,
                      const absl::Status& outcome) override;
@@ -64,7 +68,7 @@ class PilotLog : public InstructionExecutor::Listener {
 };
 
 // A JSON string literal.
-std::string JsonString(const std::string& text);
+std::string JsonString(absl::string_view text);
 
 // Saves the frames of SNAP activities into the config's directory, at most
 // one per interval. Not thread-safe.
