@@ -84,11 +84,18 @@ TEST(PilotClosedLoopTest, FollowsTheDiverThenHoversWhenTold) {
       ASSERT_TRUE(tick.command.IsHover()) << tick.time_s;
     }
   }
-  // Every tick sent a command, in sequence.
+  // Every tick sent a command, in sequence, at the 20 Hz control rate
+  // (sim time) whatever the camera's 10 fps: two per frame.
   ASSERT_FALSE(report->ticks.empty());
   for (size_t i = 0; i < report->ticks.size(); ++i) {
     EXPECT_EQ(report->ticks[i].command.sequence, i + 1);
+    if (i > 0) {
+      EXPECT_NEAR(report->ticks[i].time_s - report->ticks[i - 1].time_s, 0.05,
+                  1e-9);
+    }
   }
+  EXPECT_NEAR(static_cast<double>(report->ticks.size()), 2.0 * report->frames,
+              1.0);
   EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
 }
 
