@@ -68,6 +68,10 @@ absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
   if (config.has_watch_queue_size()) {
     options.watch_queue_size = static_cast<int>(config.watch_queue_size());
   }
+  if (config.has_max_preview_side())
+    options.max_preview_side = static_cast<int>(config.max_preview_side());
+  if (config.has_max_preview_fps())
+    options.max_preview_fps = config.max_preview_fps();
   if (config.has_shutdown_grace())
     options.shutdown_grace = FromProto(config.shutdown_grace());
   if (config.has_diver_model())
@@ -113,6 +117,10 @@ absl::Status ValidateOptions(const ServerOptions& o) {
     return bad("max_watchers_per_session: must be >= 0");
   if (o.watch_queue_size < 1)
     return bad("watch_queue_size: must be at least 1");
+  if (o.max_preview_side < 16 || o.max_preview_side > 4096)
+    return bad("max_preview_side: must be 16-4096");
+  if (!(o.max_preview_fps > 0 && o.max_preview_fps <= 100))
+    return bad("max_preview_fps: must be above 0 and at most 100");
   if (o.perception_threads < 1 || o.perception_threads > 64)
     return bad("perception_threads: must be 1-64");
   if (o.hand_colours.empty()) return bad("hand_colours: name at least one");

@@ -35,6 +35,8 @@ struct ServerOptions {
   int max_image_height = 4096;
   int max_watchers_per_session = 8;
   int watch_queue_size = 64;
+  int max_preview_side = 640;
+  float max_preview_fps = 5;
   absl::Duration shutdown_grace = absl::Seconds(5);
   // A detector_model.proto description; empty: the built-in diver model.
   std::string diver_model;

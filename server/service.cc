@@ -245,12 +245,8 @@ grpc::Status DiverLinkService::WatchSession(
   if (draining_.load()) return Draining();
   auto session = FindByName(request->name());
   if (!session.ok()) return ToGrpc(session.status());
-  if (request->has_preview()) {
-    return grpc::Status(
-        grpc::StatusCode::UNIMPLEMENTED,
-        "preview: JPEG previews are not available in this server");
-  }
-  auto watcher = (*session)->AddWatcher();
+  auto watcher = (*session)->AddWatcher(
+      request->has_preview() ? &request->preview() : nullptr);
   if (!watcher.ok()) return ToGrpc(watcher.status());
 
   v1::WatchSessionResponse response;

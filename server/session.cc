@@ -263,6 +263,8 @@ Session::Session(
       image_limits_(defaults.image_limits),
       max_watchers_(defaults.max_watchers),
       watch_queue_size_(defaults.watch_queue_size),
+      max_preview_side_(defaults.max_preview_side),
+      max_preview_fps_(defaults.max_preview_fps),
       create_time_(now),
       decoder_(std::move(grammar), options),
       diver_detector_(std::move(diver_detector)),
@@ -406,7 +408,8 @@ void Session::ProcessFrame(const v1::Frame& frame, absl::Time received,
   const absl::Duration total = absl::Now() - received;
   ToProto(total, *result.mutable_timings()->mutable_total());
   latency_sum_ += total;
-  for (const std::shared_ptr<WatchQueue>& w : watchers_) w->Push(result);
+  for (const std::shared_ptr<WatchQueue>& w : watchers_)
+    w->Push(result, decoded);
 }
 
 void Session::DetectDiver(const cv::Mat& image, absl::Time capture_time,
@@ -604,7 +607,35 @@ absl::Status Session::UpdateDecoder(const v1::DecoderConfig& update,
   return absl::OkStatus();
 }
 
-absl::StatusOr<std::shared_ptr<WatchQueue>> Session::AddWatcher() {
+absl::StatusOr<std::shared_ptr<WatchQueue>> Session::AddWatcher(
+    const v1::PreviewOptions* preview) {
+  std::optional<PreviewSettings> settings;
+  if (preview != nullptr) {
+    settings.emplace();
+    if (preview->max_side() > static_cast<uint32_t>(max_preview_side_)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "preview.max_side: ", preview->max_side(), " is above this server's ",
+          max_preview_side_, " (max_preview_side)"));
+    }
+    if (preview->max_side() > 0)
+      settings->max_side = static_cast<int>(preview->max_side());
+    settings->max_side = std::min(settings->max_side, max_preview_side_);
+    const float fps = preview->max_fps();
+    if (!(fps >= 0) || fps > max_preview_fps_) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("preview.max_fps: ", fps, " is not in 0-",
+                       max_preview_fps_, " (max_preview_fps)"));
+    }
+    settings->min_interval =
+        absl::Seconds(1.0 / (fps > 0 ? fps : std::min(2.0f, max_preview_fps_)));
+    if (preview->jpeg_quality() > 100) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("preview.jpeg_quality: ", preview->jpeg_quality(),
+                       " is not in 1-100"));
+    }
+    if (preview->jpeg_quality() > 0)
+      settings->jpeg_quality = static_cast<int>(preview->jpeg_quality());
+  }
   absl::MutexLock lock(&mu_);
   if (closed_)
     return absl::NotFoundError(absl::StrCat("session ", id_, " was closed"));
@@ -613,7 +644,8 @@ absl::StatusOr<std::shared_ptr<WatchQueue>> Session::AddWatcher() {
         absl::StrCat("session ", id_, " already has ", watchers_.size(),
                      " watchers (max_watchers_per_session)"));
   }
-  watchers_.push_back(std::make_shared<WatchQueue>(watch_queue_size_));
+  watchers_.push_back(
+      std::make_shared<WatchQueue>(watch_queue_size_, settings));
   return watchers_.back();
 }
 

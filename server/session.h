@@ -46,6 +46,9 @@ struct SessionDefaults {
   perception::ImageLimits image_limits;
   int max_watchers = 8;
   int watch_queue_size = 64;
+  // The largest and most frequent previews a watcher may ask for.
+  int max_preview_side = 640;
+  float max_preview_fps = 5;
   // The CNN diver detector's model (null: no CNN; sessions then detect no
   // divers unless they ask for MDPM).
   std::shared_ptr<const perception::LoadedDetectorModel> diver_model;
@@ -102,8 +105,11 @@ class Session {
   absl::Status UpdateDecoder(const v1::DecoderConfig& update,
                              const std::vector<std::string>& paths);
 
-  // Registers a watcher; RESOURCE_EXHAUSTED at the watcher cap.
-  absl::StatusOr<std::shared_ptr<WatchQueue>> AddWatcher();
+  // Registers a watcher, with previews when `preview` is not null;
+  // RESOURCE_EXHAUSTED at the watcher cap, INVALID_ARGUMENT for preview
+  // options out of range or beyond the server's limits.
+  absl::StatusOr<std::shared_ptr<WatchQueue>> AddWatcher(
+      const v1::PreviewOptions* preview = nullptr);
   void RemoveWatcher(const std::shared_ptr<WatchQueue>& watcher);
 
   // A snapshot as the API resource.
@@ -140,6 +146,8 @@ class Session {
   const perception::ImageLimits image_limits_;
   const int max_watchers_;
   const int watch_queue_size_;
+  const int max_preview_side_;
+  const float max_preview_fps_;
   const absl::Time create_time_;
 
   mutable absl::Mutex mu_;

@@ -41,6 +41,8 @@ TEST(OptionsTest, ShippedExampleConfigHoldsTheBuiltInDefaults) {
   EXPECT_EQ(from_file.max_watchers_per_session,
             defaults.max_watchers_per_session);
   EXPECT_EQ(from_file.watch_queue_size, defaults.watch_queue_size);
+  EXPECT_EQ(from_file.max_preview_side, defaults.max_preview_side);
+  EXPECT_EQ(from_file.max_preview_fps, defaults.max_preview_fps);
   EXPECT_EQ(from_file.shutdown_grace, defaults.shutdown_grace);
   EXPECT_EQ(from_file.diver_model, defaults.diver_model);
   EXPECT_EQ(from_file.perception_threads, defaults.perception_threads);
@@ -90,6 +92,11 @@ TEST(OptionsTest, BadValuesAreNamedWithTheFile) {
 
   s = ApplyConfigFile(ConfigFile("session_ttl { seconds: -1 }\n"), options);
   EXPECT_THAT(std::string(s.message()), HasSubstr("session_ttl"));
+
+  s = ApplyConfigFile(ConfigFile("max_preview_side: 8\n"), options);
+  EXPECT_THAT(std::string(s.message()), HasSubstr("max_preview_side"));
+  s = ApplyConfigFile(ConfigFile("max_preview_fps: 0\n"), options);
+  EXPECT_THAT(std::string(s.message()), HasSubstr("max_preview_fps"));
 
   s = ApplyConfigFile(ConfigFile("hand_colours: \"skin-martian\"\n"), options);
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);

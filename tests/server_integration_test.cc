@@ -5,6 +5,7 @@
 // take-over, caps, expiry, watching, the console RPCs, health, reflection,
 // start-up errors and graceful shutdown.
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -161,7 +162,8 @@ class ServerTest : public ::testing::Test {
     v1::WatchSessionResponse first;
   };
   // A watch on `stub` (default: the fixture's channel).
-  Watch StartWatch(const std::string& id, v1::DiverLink::Stub* stub = nullptr) {
+  Watch StartWatch(const std::string& id, v1::DiverLink::Stub* stub = nullptr,
+                   const v1::PreviewOptions* preview = nullptr) {
     if (stub == nullptr) stub = stub_.get();
     Watch w;
     w.context = std::make_unique<grpc::ClientContext>();
@@ -169,6 +171,7 @@ class ServerTest : public ::testing::Test {
         absl::ToChronoTime(absl::Now() + absl::Seconds(60)));
     v1::WatchSessionRequest req;
     req.set_name("sessions/" + id);
+    if (preview != nullptr) *req.mutable_preview() = *preview;
     w.reader = stub->WatchSession(w.context.get(), req);
     EXPECT_TRUE(w.reader->Read(&w.first)) << "watch of " << id;
     return w;
@@ -620,6 +623,91 @@ TEST_F(ServerTest, SlowWatcherLosesResultsAndIsToldButNeverSlowsTheRobot) {
   EXPECT_GT(dropped, 0u);
   EXPECT_EQ(last_sequence, maker.next_sequence() - 1);
   watching.context->TryCancel();
+}
+
+TEST_F(ServerTest, WatchPreviewsAreDownscaledFramesAtTheAskedRate) {
+  auto stream = Open("preview-watch", 3);
+  ASSERT_NE(stream, nullptr);
+  v1::PreviewOptions preview;
+  preview.set_max_side(160);
+  preview.set_max_fps(2);
+  Watch watching = StartWatch("preview-watch", nullptr, &preview);
+  auto& watch = watching.reader;
+
+  // Frames 100 ms apart in capture time: a preview is due every fifth. A
+  // frame without an image (odd ones) never gets one.
+  FrameMaker maker;
+  cv::Mat frame(480, 640, CV_8UC3, cv::Scalar(30, 120, 200));
+  cv::rectangle(frame, cv::Rect(0, 0, 320, 480), cv::Scalar(200, 60, 10),
+                cv::FILLED);
+  std::vector<uchar> jpeg;
+  ASSERT_TRUE(cv::imencode(".jpg", frame, jpeg));
+  std::vector<uint64_t> previewed;
+  for (int i = 0; i < 20; ++i) {
+    v1::Frame f = maker.Next(nullptr);
+    if (i != 5) {
+      f.mutable_image()->set_encoding(v1::Image::JPEG);
+      f.mutable_image()->set_data(jpeg.data(), jpeg.size());
+    }
+    ASSERT_TRUE(stream->Send(f).ok());
+    v1::WatchSessionResponse w;
+    ASSERT_TRUE(watch->Read(&w));
+    EXPECT_EQ(w.result().sequence(), f.sequence());
+    if (w.preview_jpeg().empty()) continue;
+    previewed.push_back(f.sequence());
+    const std::vector<uchar> bytes(w.preview_jpeg().begin(),
+                                   w.preview_jpeg().end());
+    const cv::Mat small = cv::imdecode(bytes, cv::IMREAD_COLOR);
+    ASSERT_FALSE(small.empty()) << "preview of frame " << f.sequence();
+    EXPECT_EQ(small.cols, 160);
+    EXPECT_EQ(small.rows, 120);
+    // The same picture, smaller: the left half blue, the right half orange.
+    const cv::Scalar left = cv::mean(small(cv::Rect(10, 10, 60, 100)));
+    const cv::Scalar right = cv::mean(small(cv::Rect(90, 10, 60, 100)));
+    EXPECT_NEAR(left[0], 200, 12);
+    EXPECT_NEAR(right[2], 200, 12);
+  }
+  // Frame 1 starts the interval; 6 has no image, so 7 is the next one due.
+  EXPECT_EQ(previewed, (std::vector<uint64_t>{1, 7, 12, 17}));
+  watching.context->TryCancel();
+}
+
+TEST_F(ServerTest, PreviewOptionsBeyondTheServersLimitsAreRefused) {
+  auto stream = Open("preview-limits", 3);
+  ASSERT_NE(stream, nullptr);
+  struct Case {
+    uint32_t max_side;
+    float max_fps;
+    uint32_t quality;
+    std::string message;
+  };
+  for (const Case& c :
+       {Case{5000, 1, 0, "max_preview_side"}, Case{0, 50, 0, "max_preview_fps"},
+        Case{0, -1, 0, "preview.max_fps"},
+        Case{0, std::nanf(""), 0, "preview.max_fps"},
+        Case{0, 0, 101, "preview.jpeg_quality"}}) {
+    grpc::ClientContext context;
+    v1::WatchSessionRequest request;
+    request.set_name("sessions/preview-limits");
+    request.mutable_preview()->set_max_side(c.max_side);
+    request.mutable_preview()->set_max_fps(c.max_fps);
+    request.mutable_preview()->set_jpeg_quality(c.quality);
+    auto reader = stub_->WatchSession(&context, request);
+    v1::WatchSessionResponse first;
+    EXPECT_FALSE(reader->Read(&first));
+    const grpc::Status status = reader->Finish();
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT)
+        << c.message;
+    EXPECT_THAT(status.error_message(), HasSubstr(c.message));
+  }
+  // Nothing was registered: the session has no watcher and streams on.
+  v1::Session session;
+  ASSERT_TRUE(GetSession("preview-limits", &session).ok());
+  EXPECT_EQ(session.watcher_count(), 0u);
+  FrameMaker maker;
+  auto r = stream->Send(maker.Next(&kStop));
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->status().code(), 0);
 }
 
 TEST_F(ServerTest, ConsoleRpcsListGetUpdateResetAndClose) {
