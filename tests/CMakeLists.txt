@@ -102,5 +102,7 @@ add_dependencies(pilot_closed_loop_test diverlinkd)
 
 # The operator's console: its view, and the binary against a real server.
 diverlink_test(console_view_test console_view_test.cc diverlink_console_view absl::strings)
-diverlink_test(console_test console_test.cc diverlink_client diverlink_test_support absl::strings)
+diverlink_test(console_record_test console_record_test.cc diverlink_console_record diverlink_test_support)
+diverlink_test(console_test console_test.cc diverlink_client diverlink_test_support diverlink_sim
+               ${OpenCV_LIBS} absl::strings)
 add_dependencies(console_test diverlinkd diverlink-console)

@@ -3,8 +3,9 @@
 // diverlink-console against a real diverlinkd: it watches a session while
 // a robot streams a signed instruction, prints one JSON object per result
 // (or a line per result when not on a terminal), lists sessions, and
-// changes a session's hold threshold and resets its decoder; bad requests
-// end with a clear error.
+// changes a session's hold threshold and resets its decoder, records an
+// annotated video of a sim session while its live view runs in tmux; bad
+// requests end with a clear error.
 
 #include <unistd.h>
 
@@ -21,6 +22,10 @@
 #include "gmock/gmock.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
+#include "opencv2/imgcodecs.hpp"
+#include "opencv2/videoio.hpp"
+#include "sim/renderer.h"
+#include "sim/simulation.h"
 #include "tests/server_process.h"
 
 namespace diverlink {
@@ -172,6 +177,91 @@ TEST_F(ConsoleTest, TheLiveViewFitsAnEightyByTwentyFourTerminal) {
   EXPECT_TRUE((*stream)->Finish().ok());
 }
 
+// A diver signing in the sim, streamed as JPEG through the default
+// session while the console watches in a tmux pane with --record: the live
+// view shows the diver, the hands and the decoder, and the video has one
+// annotated preview per 200 ms of capture time at 640x480.
+TEST_F(ConsoleTest, ASimSessionIsWatchedLiveAndRecordedAsAnAnnotatedVideo) {
+  ASSERT_EQ(std::system("tmux -V > /dev/null 2>&1"), 0)
+      << "tmux is needed (deploy/bootstrap.sh installs it)";
+  auto scenario = sim::Simulation::LoadScenario(
+      DIVERLINK_SOURCE_DIR "/config/scenarios/signer-stop-hover.textproto");
+  ASSERT_TRUE(scenario.ok()) << scenario.status();
+  auto simulation = sim::Simulation::Create(*scenario);
+  ASSERT_TRUE(simulation.ok()) << simulation.status();
+  sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
+
+  v1::OpenSession open;
+  open.set_session_id("console-sim");
+  open.mutable_robot()->set_robot_id("aqua-sim");
+  auto stream = client::SessionStream::Open(*stub_, open, absl::Seconds(120));
+  ASSERT_TRUE(stream.ok()) << stream.status();
+  const std::string video = testing::MakeTempDir() + "/console-sim.avi";
+  const std::string tmux = absl::StrCat("tmux -L diverlink-sim-", getpid());
+  ASSERT_EQ(
+      std::system(absl::StrCat(tmux, " new-session -d -s console -x 80 -y 24 '",
+                               kConsole, " --server=", server_->address(),
+                               " watch console-sim --record=", video,
+                               " --preview_side=320 --preview_fps=5'")
+                      .c_str()),
+      0);
+  for (int i = 0; i < 500 && Get("console-sim").watcher_count() == 0; ++i) {
+    absl::SleepFor(absl::Milliseconds(10));
+  }
+  ASSERT_EQ(Get("console-sim").watcher_count(), 1u);
+
+  std::string screen;
+  for (int f = 0; f < simulation->frames(); ++f) {
+    v1::Frame frame;
+    frame.set_sequence(static_cast<uint64_t>(f) + 1);
+    frame.mutable_capture_time()->set_seconds(1'800'000'000 + f / 10);
+    frame.mutable_capture_time()->set_nanos((f % 10) * 100'000'000);
+    std::vector<uchar> jpeg;
+    ASSERT_TRUE(cv::imencode(
+        ".jpg", renderer.Render(simulation->At(f), f, nullptr), jpeg));
+    frame.mutable_image()->set_encoding(v1::Image::JPEG);
+    frame.mutable_image()->set_data(jpeg.data(), jpeg.size());
+    auto r = (*stream)->Send(frame);
+    ASSERT_TRUE(r.ok()) << r.status();
+    ASSERT_EQ(r->status().code(), 0) << r->status().message();
+    // Mid-instruction, while the diver's hands are up.
+    if (f == 40) {
+      absl::SleepFor(absl::Milliseconds(300));  // The last redraw.
+      screen = Output(tmux + " capture-pane -p -t console");
+    }
+  }
+  ASSERT_TRUE((*stream)->Finish().ok());
+  Close("console-sim");
+  // The console ends with the session, and its pane with it.
+  for (int i = 0; i < 100; ++i) {
+    if (std::system((tmux + " has-session -t console 2>/dev/null").c_str()) !=
+        0)
+      break;
+    absl::SleepFor(absl::Milliseconds(100));
+  }
+  std::system((tmux + " kill-server 2>/dev/null").c_str());
+
+  EXPECT_THAT(screen, HasSubstr("console-sim  robot aqua-sim  attached"));
+  EXPECT_THAT(screen, HasSubstr("diver    track "));
+  EXPECT_THAT(screen, HasSubstr("hands    "));
+  EXPECT_THAT(screen, HasSubstr("decoder  "));
+  EXPECT_THAT(screen, HasSubstr("holding  "));
+  for (absl::string_view line : absl::StrSplit(screen, '\n')) {
+    EXPECT_LE(line.size(), 80u) << line;
+  }
+
+  cv::VideoCapture recorded(video);
+  ASSERT_TRUE(recorded.isOpened()) << video;
+  int frames = 0;
+  cv::Mat frame;
+  while (recorded.read(frame)) {
+    ++frames;
+    EXPECT_EQ(frame.cols, 640);
+    EXPECT_EQ(frame.rows, 480);
+  }
+  EXPECT_EQ(frames, simulation->frames() / 2);
+}
+
 TEST_F(ConsoleTest, ListsChangesTheHoldResetsAndClosesSessions) {
   v1::OpenSession open;
   open.set_session_id("console-ops");
@@ -224,6 +314,12 @@ TEST_F(ConsoleTest, BadRequestsEndWithAClearErrorAndChangeNothing) {
   const testing::ExitResult missing = Console({"watch", "no-such-robot"});
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_THAT(missing.log, HasSubstr("NOT_FOUND"));
+
+  const testing::ExitResult unwritable =
+      Console({"watch", "console-bad", "--record=/nonexistent-dir/watch.avi"});
+  EXPECT_EQ(unwritable.exit_code, 1);
+  EXPECT_THAT(unwritable.log, HasSubstr("record file"));
+  EXPECT_EQ(Get("console-bad").watcher_count(), 0u);
 
   const testing::ExitResult usage = Console({"dance"});
   EXPECT_EQ(usage.exit_code, 1);

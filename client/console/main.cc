@@ -4,6 +4,7 @@
 //
 //   diverlink-console [--server=HOST:PORT] list
 //   diverlink-console [--server=HOST:PORT] watch SESSION [--json]
+//                     [--record=FILE.avi|FILE.mp4]
 //   diverlink-console [--server=HOST:PORT] reset SESSION
 //   diverlink-console [--server=HOST:PORT] set-hold SESSION FRAMES
 //   diverlink-console [--server=HOST:PORT] close SESSION
@@ -11,6 +12,8 @@
 // `watch` refreshes a screen in place when standard output is a terminal,
 // and prints one line per result otherwise (or one JSON object per result
 // with --json). It ends when the session is closed or the server goes.
+// With --record it asks the server for downscaled previews at a capped rate
+// and writes them, annotated with the results, as a video.
 
 #include <unistd.h>
 
@@ -25,6 +28,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/time/clock.h"
+#include "client/console/record.h"
 #include "client/console/view.h"
 #include "client/session_stream.h"
 #include "common/proto_time.h"
@@ -37,6 +41,14 @@ ABSL_FLAG(std::string, server, "127.0.0.1:50051",
 ABSL_FLAG(bool, json, false, "watch: one JSON object per result.");
 ABSL_FLAG(int, width, 0, "watch: screen width (0: the terminal's, or 80).");
 ABSL_FLAG(int, height, 0, "watch: screen height (0: the terminal's, or 24).");
+ABSL_FLAG(std::string, record, "",
+          "watch: write the previews, annotated with the results, to this "
+          ".avi or .mp4 file.");
+ABSL_FLAG(int, preview_side, 320,
+          "watch --record: longest side of the previews the server sends.");
+ABSL_FLAG(double, preview_fps, 5,
+          "watch --record: previews per second of capture time, and the "
+          "video's frame rate.");
 
 namespace diverlink::console {
 namespace {
@@ -80,6 +92,20 @@ absl::Status Watch(v1::DiverLink::Stub& stub, const std::string& id) {
   grpc::ClientContext context;
   v1::WatchSessionRequest request;
   request.set_name(Name(id));
+  std::unique_ptr<VideoRecorder> recorder;
+  if (const std::string path = absl::GetFlag(FLAGS_record); !path.empty()) {
+    if (absl::GetFlag(FLAGS_preview_side) < 1) {
+      return absl::InvalidArgumentError("--preview_side: must be at least 1");
+    }
+    auto created =
+        VideoRecorder::Create(path, absl::GetFlag(FLAGS_preview_fps));
+    if (!created.ok()) return created.status();
+    recorder = *std::move(created);
+    request.mutable_preview()->set_max_side(
+        static_cast<uint32_t>(absl::GetFlag(FLAGS_preview_side)));
+    request.mutable_preview()->set_max_fps(
+        static_cast<float>(absl::GetFlag(FLAGS_preview_fps)));
+  }
   auto reader = stub.WatchSession(&context, request);
   const bool live = !absl::GetFlag(FLAGS_json) && isatty(STDOUT_FILENO);
   const int width =
@@ -96,6 +122,16 @@ absl::Status Watch(v1::DiverLink::Stub& stub, const std::string& id) {
       continue;
     }
     view.OnResult(message.result(), message.dropped_results());
+    if (recorder != nullptr && !message.preview_jpeg().empty()) {
+      if (absl::Status s =
+              recorder->Add(message.preview_jpeg(), message.result(),
+                            view.last_instruction());
+          !s.ok()) {
+        // A bad preview costs its frame of the video, not the watch.
+        std::fprintf(stderr, "diverlink-console: %s\n",
+                     std::string(s.message()).c_str());
+      }
+    }
     if (absl::GetFlag(FLAGS_json)) {
       std::string line;
       // A FrameResult always converts; an empty object would say otherwise.
@@ -116,7 +152,20 @@ absl::Status Watch(v1::DiverLink::Stub& stub, const std::string& id) {
     }
     std::fflush(stdout);
   }
-  return FromGrpc(reader->Finish());
+  const absl::Status status = FromGrpc(reader->Finish());
+  if (recorder != nullptr) {
+    recorder->Close();
+    if (recorder->frames() > 0) {
+      std::fprintf(stderr, "diverlink-console: recorded %d frames to %s\n",
+                   recorder->frames(), recorder->path().c_str());
+    } else {
+      std::fprintf(stderr,
+                   "diverlink-console: no previews came (frames without "
+                   "images?); %s not written\n",
+                   recorder->path().c_str());
+    }
+  }
+  return status;
 }
 
 absl::Status Reset(v1::DiverLink::Stub& stub, const std::string& id) {
@@ -174,6 +223,7 @@ absl::Status Close(v1::DiverLink::Stub& stub, const std::string& id) {
 absl::Status Run(const std::vector<char*>& args) {
   const std::string usage =
       "usage: diverlink-console [--server=ADDR] list | watch SESSION [--json] "
+      "[--record=FILE] "
       "| reset SESSION | set-hold SESSION FRAMES | close SESSION";
   if (args.size() < 2) return absl::InvalidArgumentError(usage);
   const std::string command = args[1];

@@ -20,10 +20,6 @@ std::string Clock(absl::Time t) {
   return absl::FormatTime("%H:%M:%S", t, absl::UTCTimeZone());
 }
 
-std::string TokenText(const v1::InstructionToken& t) {
-  return t.value() >= 0 ? absl::StrCat(t.name(), " ", t.value()) : t.name();
-}
-
 std::string Fit(std::string line, int width) {
   if (static_cast<int>(line.size()) > width) {
     line.resize(static_cast<size_t>(std::max(0, width - 1)));
@@ -72,6 +68,10 @@ std::string Divers(const v1::FrameResult& r) {
 std::string GestureName(v1::Gesture gesture) {
   if (gesture == v1::GESTURE_UNSPECIFIED) return "-";
   return absl::AsciiStrToLower(v1::Gesture_Name(gesture).substr(8));
+}
+
+std::string TokenText(const v1::InstructionToken& t) {
+  return t.value() >= 0 ? absl::StrCat(t.name(), " ", t.value()) : t.name();
 }
 
 std::string ProgressBar(uint32_t done, uint32_t total, int width) {

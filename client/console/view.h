@@ -36,6 +36,10 @@ class SessionView {
   std::string Line() const;
 
   int results() const { return results_; }
+  // The newest instruction's text; empty before the first.
+  std::string last_instruction() const {
+    return instructions_.empty() ? std::string() : instructions_.back().text;
+  }
   uint64_t dropped() const { return dropped_; }
 
  private:
@@ -55,6 +59,9 @@ class SessionView {
 
 // "{five,ok}"-style names: the gesture's name, "-" for a hand not seen.
 std::string GestureName(v1::Gesture gesture);
+
+// "NUM 5"-style text of a token; just its name when it carries no digit.
+std::string TokenText(const v1::InstructionToken& token);
 
 // A bar of `width` cells, `done` of `total` filled: "[####....] 2/4".
 std::string ProgressBar(uint32_t done, uint32_t total, int width);
