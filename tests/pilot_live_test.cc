@@ -4,8 +4,8 @@
 // rendered frames in real time through a real diverlinkd and sends its
 // commands as UDP JSON to a listener on loopback. Checks the commands come
 // in sequence and in time order, that the robot is left hovering when the
-// camera ends, and that bad settings stop it before anything moves, naming
-// the problem.
+// camera ends, that a dry run without a robot answers every frame, and that
+// bad settings stop it before anything moves, naming the problem.
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -48,19 +48,27 @@ double Field(const std::string& json, const std::string& key) {
   return v;
 }
 
-TEST(PilotLiveTest, PlaysAFolderAndCommandsAtTheControlRate) {
-  // 25 frames of a pool swimmer at 10 fps: 2.5 s of camera.
+// A folder of `count` rendered frames of a pool swimmer at 10 fps.
+std::string RenderedFolder(int count) {
   auto scenario = sim::Simulation::LoadScenario(
       DIVERLINK_SOURCE_DIR "/config/scenarios/pool-swimmer.textproto");
-  ASSERT_TRUE(scenario.ok()) << scenario.status();
+  EXPECT_TRUE(scenario.ok()) << scenario.status();
   auto simulation = sim::Simulation::Create(*scenario);
-  ASSERT_TRUE(simulation.ok());
+  EXPECT_TRUE(simulation.ok());
+  if (!simulation.ok()) return "";
   sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
   const std::string frames = testing::MakeTempDir();
-  for (int i = 0; i < 25; ++i) {
-    ASSERT_TRUE(cv::imwrite(absl::StrCat(frames, "/", i, ".jpg"),
+  for (int i = 0; i < count; ++i) {
+    EXPECT_TRUE(cv::imwrite(absl::StrCat(frames, "/", i, ".jpg"),
                             renderer.Render(simulation->At(i), i, nullptr)));
   }
+  return frames;
+}
+
+TEST(PilotLiveTest, PlaysAFolderAndCommandsAtTheControlRate) {
+  // 2.5 s of camera.
+  const std::string frames = RenderedFolder(25);
+  ASSERT_FALSE(frames.empty());
 
   const int sock = socket(AF_INET, SOCK_DGRAM, 0);
   ASSERT_GE(sock, 0);
@@ -123,6 +131,26 @@ TEST(PilotLiveTest, PlaysAFolderAndCommandsAtTheControlRate) {
                          std::istreambuf_iterator<char>());
   EXPECT_THAT(text, HasSubstr("\"event\":\"session_opened\""));
   EXPECT_THAT(text, HasSubstr("\"task\":\"FOLLOW\""));
+  EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
+}
+
+// Footage without a robot (the demo on a user's own video): every frame is
+// streamed and answered, and the closing line says what the server saw.
+TEST(PilotLiveTest, ADryRunOnFootageStreamsEveryFrameAndSaysWhatItSaw) {
+  const std::string frames = RenderedFolder(12);
+  ASSERT_FALSE(frames.empty());
+  auto server = testing::ServerProcess::Start({});
+  ASSERT_TRUE(server.ok()) << server.status();
+  const std::string log = testing::MakeTempDir() + "/pilot.jsonl";
+  const testing::ExitResult exit = testing::RunToExit(
+      kPilot,
+      {"--server=" + (*server)->address(), "--camera=dir:" + frames,
+       "--link=none", "--session_id=dry-run", "--log=" + log, "--quiet"},
+      absl::Seconds(60));
+  ASSERT_EQ(exit.exit_code, 0) << exit.log;
+  EXPECT_THAT(exit.log, HasSubstr("12 frames streamed, 12 results, diver "
+                                  "seen in "));
+  EXPECT_THAT(exit.log, HasSubstr("instructions []"));
   EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
 }
 

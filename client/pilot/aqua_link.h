@@ -2,7 +2,8 @@
 //
 // The pilot's link to the robot: one AquaCommand per control tick, sent
 // through an adapter (the simulated Aqua, a UDP JSON sender for a bridge on
-// the robot, a ROS 1 publisher). Aqua has five controls; roll stabilisation
+// the robot, a ROS 1 publisher, or none for a dry run on recorded footage).
+// Aqua has five controls; roll stabilisation
 // and hovering are its autopilot's job, so an all-zero command means
 // "hover in place".
 
@@ -42,6 +43,23 @@ class AquaLink {
   // Sends one command. An error is reported (and counted) by the caller; the
   // next tick sends again, so a transient failure loses one command only.
   virtual absl::Status Send(const AquaCommand& command) = 0;
+};
+
+// A dry run: no robot is attached (replaying a recorded dive, trying the
+// demo on one's own footage), so commands are counted and dropped.
+class NoRobotLink final : public AquaLink {
+ public:
+  absl::Status Send(const AquaCommand& command) override {
+    ++sent_;
+    last_ = command;
+    return absl::OkStatus();
+  }
+  int64_t sent() const { return sent_; }
+  const AquaCommand& last() const { return last_; }
+
+ private:
+  int64_t sent_ = 0;
+  AquaCommand last_;
 };
 
 }  // namespace diverlink::pilot

@@ -83,11 +83,11 @@ absl::Status ValidatePilotConfig(const PilotConfig& c) {
         "\": expected device:N, file:PATH, dir:PATH or sim:SCENARIO"));
   }
   const std::string& target = c.link().target();
-  if (target != "sim" && !absl::StartsWith(target, "udp:") &&
-      !absl::StartsWith(target, "ros:")) {
+  if (target != "sim" && target != "none" &&
+      !absl::StartsWith(target, "udp:") && !absl::StartsWith(target, "ros:")) {
     return absl::InvalidArgumentError(
         absl::StrCat("link.target \"", target,
-                     "\": expected sim, udp:HOST:PORT or ros:TOPIC"));
+                     "\": expected sim, none, udp:HOST:PORT or ros:TOPIC"));
   }
   if (target == "sim" && !absl::StartsWith(cam.source(), "sim:")) {
     return absl::InvalidArgumentError(

@@ -43,7 +43,8 @@ ABSL_FLAG(std::string, camera, "",
           "device:N, file:PATH, dir:PATH or sim:SCENARIO; overrides the "
           "config.");
 ABSL_FLAG(std::string, link, "",
-          "sim, udp:HOST:PORT or ros:TOPIC; overrides the config.");
+          "sim, none (a dry run: commands go nowhere), udp:HOST:PORT or "
+          "ros:TOPIC; overrides the config.");
 ABSL_FLAG(std::string, session_id, "", "Session id; overrides the config.");
 ABSL_FLAG(std::string, log, "", "JSON-lines log file; overrides the config.");
 ABSL_FLAG(std::string, report_dir, "",
@@ -61,6 +62,7 @@ std::atomic<bool> stop_requested{false};
 void OnSignal(int) { stop_requested.store(true); }
 
 absl::StatusOr<std::unique_ptr<AquaLink>> OpenLink(const std::string& target) {
+  if (target == "none") return std::unique_ptr<AquaLink>(new NoRobotLink());
   if (absl::StartsWith(target, "udp:")) {
     auto link = UdpAquaLink::Create(target.substr(4));
     if (!link.ok()) return link.status();
@@ -77,7 +79,7 @@ absl::StatusOr<std::unique_ptr<AquaLink>> OpenLink(const std::string& target) {
 #endif
   }
   return absl::InvalidArgumentError(absl::StrCat(
-      "link \"", target, "\": expected udp:HOST:PORT or ros:TOPIC"));
+      "link \"", target, "\": expected none, udp:HOST:PORT or ros:TOPIC"));
 }
 
 v1::OpenSession OpenRequest(const PilotConfig& config) {
@@ -170,8 +172,11 @@ absl::Status Run() {
   if (!link.ok()) return link.status();
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
-  return RunLive(config, **frames, session, brain, **link, events,
-                 stop_requested);
+  auto summary =
+      RunLive(config, **frames, session, brain, **link, events, stop_requested);
+  if (!summary.ok()) return summary.status();
+  std::printf("%s\n", LiveSummaryText(*summary).c_str());
+  return absl::OkStatus();
 }
 
 }  // namespace

@@ -8,6 +8,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "absl/time/clock.h"
 #include "common/proto_time.h"
 #include "opencv2/imgcodecs.hpp"
@@ -154,10 +155,11 @@ bool Snapshotter::Offer(const Activity& activity, double interval_s,
   return true;
 }
 
-absl::Status RunLive(const PilotConfig& config, FrameSource& source,
-                     SessionLink& session, Controller& controller,
-                     AquaLink& link, PilotLog& log,
-                     const std::atomic<bool>& stop) {
+absl::StatusOr<LiveSummary> RunLive(const PilotConfig& config,
+                                    FrameSource& source, SessionLink& session,
+                                    Controller& controller, AquaLink& link,
+                                    PilotLog& log,
+                                    const std::atomic<bool>& stop) {
   absl::Mutex mu;  // Guards the controller between the two threads.
   std::atomic<bool> done{false};
   const absl::Duration period = absl::Seconds(1.0 / config.control_rate_hz());
@@ -198,6 +200,8 @@ absl::Status RunLive(const PilotConfig& config, FrameSource& source,
   v1::Frame frame;
   uint64_t sequence = 0;
   absl::Status outcome;
+  LiveSummary summary;
+  absl::Duration server_time;
   while (!stop.load()) {
     absl::StatusOr<CapturedFrame> captured = source.Next();
     if (absl::IsOutOfRange(captured.status())) break;
@@ -211,8 +215,14 @@ absl::Status RunLive(const PilotConfig& config, FrameSource& source,
     }
     EncodeFrame(captured->bgr, config.camera(), ++sequence, captured->time,
                 scratch, frame);
+    ++summary.frames;
     absl::StatusOr<v1::FrameResult> result = session.Send(frame);
     if (!result.ok()) continue;  // The link reports drops; the watchdog hovers.
+    ++summary.results;
+    summary.with_diver += result->divers_size() > 0;
+    server_time += FromProto(result->timings().total());
+    if (result->has_instruction())
+      summary.instructions.push_back(result->instruction().text());
     Activity activity;
     double interval;
     {
@@ -227,7 +237,20 @@ absl::Status RunLive(const PilotConfig& config, FrameSource& source,
   done.store(true);
   control.join();
   session.Close().IgnoreError();
-  return outcome;
+  if (!outcome.ok()) return outcome;
+  if (summary.results > 0) {
+    summary.mean_server_ms =
+        absl::ToDoubleMilliseconds(server_time) / summary.results;
+  }
+  return summary;
+}
+
+std::string LiveSummaryText(const LiveSummary& s) {
+  return absl::StrFormat(
+      "%d frames streamed, %d results, diver seen in %d; server %.1f "
+      "ms/frame; instructions [%s]",
+      s.frames, s.results, s.with_diver, s.mean_server_ms,
+      absl::StrJoin(s.instructions, ", "));
 }
 
 }  // namespace diverlink::pilot

@@ -89,14 +89,27 @@ class Snapshotter {
   int saved_ = 0;
 };
 
+// What a live run did, for its closing line.
+struct LiveSummary {
+  int frames = 0;                         // Frames streamed.
+  int results = 0;                        // Results that came back.
+  int with_diver = 0;                     // Results with a diver box.
+  double mean_server_ms = 0;              // The server's mean timings.total.
+  std::vector<std::string> instructions;  // Decoded, in order.
+};
+
 // Runs the pilot on live frames until `source` ends (OUT_OF_RANGE) or
 // `stop` is set: this thread captures and streams, a second one ticks the
 // controller at the control rate and sends each command on `link`.
 // Returns the source's error when it fails for good.
-absl::Status RunLive(const PilotConfig& config, FrameSource& source,
-                     SessionLink& session, Controller& controller,
-                     AquaLink& link, PilotLog& log,
-                     const std::atomic<bool>& stop);
+absl::StatusOr<LiveSummary> RunLive(const PilotConfig& config,
+                                    FrameSource& source, SessionLink& session,
+                                    Controller& controller, AquaLink& link,
+                                    PilotLog& log,
+                                    const std::atomic<bool>& stop);
+
+// The summary as one line of text.
+std::string LiveSummaryText(const LiveSummary& summary);
 
 }  // namespace diverlink::pilot
 
