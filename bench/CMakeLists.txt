@@ -42,3 +42,8 @@ target_link_libraries(gesture_bench PRIVATE diverlink_perception diverlink_sim b
 add_executable(pilot_bench pilot_bench.cc)
 target_link_libraries(pilot_bench PRIVATE diverlink_pilot diverlink_sim benchmark::benchmark
                       diverlink_warnings)
+
+# A watcher's cost to the robot's stream, and its previews' encoding.
+add_executable(watch_bench watch_bench.cc)
+target_link_libraries(watch_bench PRIVATE diverlink_server diverlink_common benchmark::benchmark
+                      diverlink_warnings)

@@ -6,15 +6,32 @@
 # what the simulated Aqua's camera sees, the robot follows a swimming
 # diver, the diver stops, turns and signs STOP HOVER 2 GO, and the robot
 # hovers 20 s. The console shows the session live meanwhile (a screen on a
-# terminal, a line per result otherwise). Ends with the pilot's summary and
-# the paths of its plots and log; exits non-zero when the robot did not
-# execute an instruction.
+# terminal, a line per result otherwise) and records it as an annotated
+# video. Ends with the pilot's summary and the paths of the video, plots
+# and logs; exits non-zero when the robot did not execute an instruction.
+#
+# In place of the scenario it takes a user's own video file or folder of
+# images: the pilot then streams that footage in real time as a dry run
+# (no robot: its commands go nowhere), and the console records it the same.
 #
 #   scripts/demo.sh                      # the built-in episode
 #   scripts/demo.sh path/to/scenario.textproto
+#   scripts/demo.sh path/to/dive.mp4     # or path/to/frames/
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-scenario=${1:-$root/config/scenarios/demo.textproto}
+input=${1:-$root/config/scenarios/demo.textproto}
+if [[ ! -e "$input" ]]; then
+  echo "demo: $input: no such file or folder" >&2
+  exit 2
+fi
+input=$(realpath "$input")
+if [[ -d "$input" ]]; then
+  camera="dir:$input"
+elif [[ "$input" == *.textproto ]]; then
+  camera="sim:$input"
+else
+  camera="file:$input"
+fi
 "$root/scripts/build.sh" diverlinkd diverlink-pilot diverlink-console
 
 out_dir="$root/build/demo"
@@ -46,9 +63,14 @@ done
 server="127.0.0.1:$(cat "$run_dir/port")"
 session="demo-$$"
 
-echo "demo: diverlinkd on $server; the pilot runs $scenario"
+echo "demo: diverlinkd on $server; the pilot's camera is $camera"
+if [[ $camera == sim:* ]]; then
+  pilot_args=(--link=sim --report_dir="$out_dir")
+else
+  pilot_args=(--link=none)
+fi
 "$root/build/client/pilot/diverlink-pilot" --server="$server" --session_id="$session" \
-  --camera="sim:$scenario" --link=sim --report_dir="$out_dir" \
+  --camera="$camera" "${pilot_args[@]}" \
   --log="$out_dir/pilot.jsonl" --quiet > "$out_dir/summary.txt" 2>&1 &
 pilot_pid=$!
 
@@ -64,7 +86,9 @@ done
   "$root/build/client/console/diverlink-console" --server="$server" close "$session" > /dev/null
 ) &
 closer_pid=$!
-"$root/build/client/console/diverlink-console" --server="$server" watch "$session" || true
+"$root/build/client/console/diverlink-console" --server="$server" watch "$session" \
+  --record="$out_dir/console.avi" 2> "$out_dir/console.log" \
+  || echo "demo: the console stopped: $(tail -n 1 "$out_dir/console.log")" >&2
 wait "$closer_pid" || true
 pilot_status=0
 wait "$pilot_pid" || pilot_status=$?
@@ -72,11 +96,21 @@ pilot_pid=""
 
 echo
 echo "demo: $(cat "$out_dir/summary.txt")"
-echo "demo: plots $out_dir/errors.png $out_dir/commands.png"
-echo "demo: records $out_dir/frames.csv $out_dir/ticks.csv; pilot log $out_dir/pilot.jsonl"
+if [[ -s "$out_dir/console.avi" ]]; then
+  echo "demo: annotated video $out_dir/console.avi"
+fi
+if [[ $camera == sim:* ]]; then
+  echo "demo: plots $out_dir/errors.png $out_dir/commands.png"
+  echo "demo: records $out_dir/frames.csv $out_dir/ticks.csv"
+fi
+echo "demo: logs $out_dir/pilot.jsonl $out_dir/console.log $out_dir/diverlinkd.log"
 if [[ $pilot_status -ne 0 ]]; then
   echo "demo: the pilot failed" >&2
   exit 1
+fi
+if [[ $camera != sim:* ]]; then
+  echo "demo: a dry run on $input (no robot attached)"
+  exit 0
 fi
 if ! grep -q '"event":"instruction"' "$out_dir/pilot.jsonl"; then
   echo "demo: the robot executed no instruction" >&2
