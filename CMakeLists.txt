@@ -20,6 +20,7 @@ find_package(gRPC CONFIG REQUIRED)
 find_package(absl CONFIG REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio dnn)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(OpenSSL REQUIRED)
 
 # Warnings for the project's own code (generated code and system headers are
 # exempt: they are compiled as SYSTEM includes).

@@ -1,12 +1,17 @@
 # SPDX-License-Identifier: Apache-2.0
 # Programs that use the API, and the client library they share.
-add_library(diverlink_client STATIC session_stream.cc scripted_session.cc)
+add_library(diverlink_client STATIC connection.cc session_stream.cc scripted_session.cc)
 target_include_directories(diverlink_client PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_client PUBLIC diverlink_api_proto gRPC::grpc++ absl::statusor absl::time
                       PRIVATE absl::strings diverlink_warnings)
 
+# --tls_ca, --tls_cert, --tls_key, --tls_server_name, --token_file.
+add_library(diverlink_connection_flags STATIC connection_flags.cc)
+target_link_libraries(diverlink_connection_flags PUBLIC diverlink_client PRIVATE absl::flags
+                      diverlink_warnings)
+
 add_executable(diverlink-script script_main.cc)
-target_link_libraries(diverlink-script PRIVATE diverlink_client absl::flags absl::flags_parse
+target_link_libraries(diverlink-script PRIVATE diverlink_client diverlink_connection_flags absl::flags absl::flags_parse
                       absl::flags_usage absl::strings diverlink_warnings)
 install(TARGETS diverlink-script RUNTIME DESTINATION bin)
 add_subdirectory(pilot)

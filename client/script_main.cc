@@ -16,6 +16,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/time/clock.h"
+#include "client/connection_flags.h"
 #include "client/scripted_session.h"
 #include "client/session_stream.h"
 
@@ -47,9 +48,16 @@ std::string ClauseText(const v1::Clause& c) {
 }
 
 int Run() {
-  auto channel = grpc::CreateChannel(absl::GetFlag(FLAGS_server),
-                                     grpc::InsecureChannelCredentials());
-  auto stub = v1::DiverLink::NewStub(channel);
+  client::ConnectionOptions connection;
+  connection.address = absl::GetFlag(FLAGS_server);
+  auto channel =
+      client::OpenChannel(client::WithConnectionFlags(std::move(connection)));
+  if (!channel.ok()) {
+    std::fprintf(stderr, "diverlink-script: %s\n",
+                 channel.status().ToString().c_str());
+    return 2;
+  }
+  auto stub = v1::DiverLink::NewStub(*channel);
   v1::OpenSession open;
   open.set_session_id(absl::GetFlag(FLAGS_session_id));
   open.mutable_robot()->set_robot_id("scripted-diver");

@@ -1,12 +1,19 @@
 # SPDX-License-Identifier: Apache-2.0
 # diverlinkd: adapts perception/ and fsm/ to the gRPC API.
 diverlink_proto_library(diverlink_server_config_proto PROTOS server/config.proto PROTO_ROOT ${PROJECT_SOURCE_DIR})
+diverlink_proto_library(diverlink_access_proto PROTOS server/access.proto PROTO_ROOT ${PROJECT_SOURCE_DIR})
+
+# Who may call what (the access file); no gRPC.
+add_library(diverlink_access STATIC access.cc)
+target_include_directories(diverlink_access PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(diverlink_access PUBLIC diverlink_access_proto absl::status absl::statusor
+                      absl::strings PRIVATE diverlink_common OpenSSL::Crypto diverlink_warnings)
 
 add_library(diverlink_server STATIC
   convert.cc log.cc options.cc server.cc service.cc session.cc session_registry.cc watch_queue.cc)
 target_include_directories(diverlink_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_server
-  PUBLIC diverlink_api_proto diverlink_fsm diverlink_perception gRPC::grpc++
+  PUBLIC diverlink_api_proto diverlink_access diverlink_fsm diverlink_perception gRPC::grpc++
          absl::synchronization absl::time absl::status absl::statusor
   PRIVATE diverlink_server_config_proto diverlink_common gRPC::grpc++_reflection absl::flat_hash_set absl::strings absl::str_format
           diverlink_warnings)

@@ -63,6 +63,18 @@ ABSL_FLAG(std::vector<std::string>, hand_colours,
           std::vector<std::string>({"skin-air", "skin-water"}),
           "Hand colour presets of sessions that name none, comma-separated "
           "(docs/gestures.md).");
+ABSL_FLAG(std::string, tls_cert, "",
+          "PEM server certificate for TLS on the TCP addresses (with "
+          "--tls_key).");
+ABSL_FLAG(std::string, tls_key, "", "PEM private key of --tls_cert.");
+ABSL_FLAG(std::string, tls_client_ca, "",
+          "PEM CA certificates; set: clients must present a certificate they "
+          "signed (mTLS).");
+ABSL_FLAG(bool, allow_insecure_remote, false,
+          "Serve plaintext on non-loopback addresses (trusted networks only).");
+ABSL_FLAG(std::string, access_file, "",
+          "Access file of per-role tokens (server/access.proto); empty: no "
+          "authentication.");
 ABSL_FLAG(std::string, port_file, "",
           "Write the first bound address's port to this file once serving (for "
           "scripts).");
@@ -127,6 +139,11 @@ absl::StatusOr<ServerOptions> OptionsFromFlags() {
   OverrideIfGiven(FLAGS_gesture_model, options.gesture_model);
   OverrideIfGiven(FLAGS_hand_colours, options.hand_colours);
   OverrideIfGiven(FLAGS_gesture_detector, options.gesture_detector);
+  OverrideIfGiven(FLAGS_tls_cert, options.tls_cert_file);
+  OverrideIfGiven(FLAGS_tls_key, options.tls_key_file);
+  OverrideIfGiven(FLAGS_tls_client_ca, options.tls_client_ca_file);
+  OverrideIfGiven(FLAGS_allow_insecure_remote, options.allow_insecure_remote);
+  OverrideIfGiven(FLAGS_access_file, options.access_file);
   return options;
 }
 

@@ -87,6 +87,15 @@ absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
   }
   if (config.has_gesture_detector())
     options.gesture_detector = Resolve(dir, config.gesture_detector());
+  if (config.has_tls()) {
+    options.tls_cert_file = Resolve(dir, config.tls().cert_file());
+    options.tls_key_file = Resolve(dir, config.tls().key_file());
+    options.tls_client_ca_file = Resolve(dir, config.tls().client_ca_file());
+  }
+  if (config.has_allow_insecure_remote())
+    options.allow_insecure_remote = config.allow_insecure_remote();
+  if (config.has_access_file())
+    options.access_file = Resolve(dir, config.access_file());
   if (absl::Status s = ValidateOptions(options); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
   }
@@ -127,6 +136,10 @@ absl::Status ValidateOptions(const ServerOptions& o) {
   if (absl::Status s = perception::HandColourPresets(o.hand_colours).status();
       !s.ok())
     return bad(absl::StrCat("hand_colours: ", s.message()));
+  if (o.tls_cert_file.empty() != o.tls_key_file.empty())
+    return bad("tls: needs both cert_file and key_file");
+  if (!o.tls_client_ca_file.empty() && o.tls_cert_file.empty())
+    return bad("tls.client_ca_file: needs the server's cert_file and key_file");
   if (o.shutdown_grace < absl::ZeroDuration())
     return bad("shutdown_grace: must be >= 0");
   return absl::OkStatus();

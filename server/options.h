@@ -47,6 +47,14 @@ struct ServerOptions {
   // A gesture detector description (pipeline B); empty: the built-in
   // models/gesture-detector.
   std::string gesture_detector;
+  // TLS for TCP addresses: PEM files; no cert: plaintext. A client CA file
+  // asks every client for a certificate it signed (mTLS).
+  std::string tls_cert_file;
+  std::string tls_key_file;
+  std::string tls_client_ca_file;
+  bool allow_insecure_remote = false;
+  // server/access.proto; empty: no authentication.
+  std::string access_file;
 };
 
 // Reads a config file over `options`: fields the file sets replace those in

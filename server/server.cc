@@ -12,6 +12,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "common/textproto.h"
 #include "fsm/builtin_grammars.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/health_check_service_interface.h"
@@ -42,6 +43,37 @@ bool IsLoopback(const std::string& address) {
          absl::StartsWith(address, "127.") ||
          absl::StartsWith(address, "localhost:") ||
          absl::StartsWith(address, "[::1]:");
+}
+
+// The credentials TCP addresses listen with: TLS (mutual when a client CA
+// is set) or plaintext. NOT_FOUND naming a PEM file that cannot be read.
+absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> TcpCredentials(
+    const ServerOptions& options) {
+  if (options.tls_cert_file.empty()) return grpc::InsecureServerCredentials();
+  grpc::SslServerCredentialsOptions ssl;
+  grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
+  if (absl::Status s = ReadTextFile(options.tls_cert_file, pair.cert_chain);
+      !s.ok()) {
+    return absl::NotFoundError(
+        absl::StrCat("setting tls.cert_file: ", s.message()));
+  }
+  if (absl::Status s = ReadTextFile(options.tls_key_file, pair.private_key);
+      !s.ok()) {
+    return absl::NotFoundError(
+        absl::StrCat("setting tls.key_file: ", s.message()));
+  }
+  ssl.pem_key_cert_pairs.push_back(std::move(pair));
+  if (!options.tls_client_ca_file.empty()) {
+    if (absl::Status s =
+            ReadTextFile(options.tls_client_ca_file, ssl.pem_root_certs);
+        !s.ok()) {
+      return absl::NotFoundError(
+          absl::StrCat("setting tls.client_ca_file: ", s.message()));
+    }
+    ssl.client_certificate_request =
+        GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
+  }
+  return grpc::SslServerCredentials(ssl);
 }
 
 // "host:port" with the picked port in place of port 0.
@@ -145,10 +177,12 @@ absl::StatusOr<SessionDefaults> LoadSessionDefaults(
 }
 
 DiverLinkServer::DiverLinkServer(const ServerOptions& options,
-                                 SessionDefaults defaults)
+                                 SessionDefaults defaults,
+                                 std::unique_ptr<const AccessPolicy> access)
     : options_(options),
+      access_(std::move(access)),
       registry_(defaults, options.max_sessions, options.session_ttl),
-      service_(registry_, defaults) {}
+      service_(registry_, defaults, access_.get()) {}
 
 absl::StatusOr<std::unique_ptr<DiverLinkServer>> DiverLinkServer::Start(
     const ServerOptions& options) {
@@ -159,8 +193,28 @@ absl::StatusOr<std::unique_ptr<DiverLinkServer>> DiverLinkServer::Start(
   // concurrent sessions run on their own stream threads.
   cv::setNumThreads(options.perception_threads);
 
+  std::unique_ptr<const AccessPolicy> access;
+  if (!options.access_file.empty()) {
+    auto policy = AccessPolicy::FromFile(options.access_file);
+    if (!policy.ok()) return policy.status();
+    access = *std::move(policy);
+  }
+  const bool tls = !options.tls_cert_file.empty();
+  for (const std::string& address : options.listen) {
+    if (!tls && !IsLoopback(address) && !options.allow_insecure_remote) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "listen ", address,
+          ": plaintext on a non-loopback address would let anyone on the "
+          "network read the frames",
+          access ? " and tokens" : " and command the robots",
+          "; set tls (cert and key) or allow_insecure_remote"));
+    }
+  }
+  auto tcp_credentials = TcpCredentials(options);
+  if (!tcp_credentials.ok()) return tcp_credentials.status();
+
   std::unique_ptr<DiverLinkServer> server(
-      new DiverLinkServer(options, *std::move(defaults)));
+      new DiverLinkServer(options, *std::move(defaults), std::move(access)));
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
@@ -175,13 +229,17 @@ absl::StatusOr<std::unique_ptr<DiverLinkServer>> DiverLinkServer::Start(
   std::vector<int> ports(options.listen.size(), 0);
   for (size_t i = 0; i < options.listen.size(); ++i) {
     const std::string& address = options.listen[i];
-    if (!IsLoopback(address)) {
+    const bool unix_socket = absl::StartsWith(address, "unix:");
+    if (!tls && !IsLoopback(address)) {
       LOG_WARNING("listening on ", address,
-                  " without TLS: anyone who reaches it can use it");
+                  " without TLS (allow_insecure_remote): anyone who reaches "
+                  "it can read what crosses it");
     }
     RemoveStaleUnixSocket(address);
-    builder.AddListeningPort(address, grpc::InsecureServerCredentials(),
-                             &ports[i]);
+    builder.AddListeningPort(
+        address,
+        unix_socket ? grpc::InsecureServerCredentials() : *tcp_credentials,
+        &ports[i]);
   }
   builder.RegisterService(&server->service_);
   server->server_ = builder.BuildAndStart();

@@ -15,6 +15,7 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/notification.h"
 #include "grpcpp/server.h"
+#include "server/access.h"
 #include "server/options.h"
 #include "server/service.h"
 #include "server/session_registry.h"
@@ -28,9 +29,11 @@ absl::StatusOr<SessionDefaults> LoadSessionDefaults(
 
 class DiverLinkServer {
  public:
-  // Validates options, loads grammars and starts serving. INVALID_ARGUMENT
-  // for bad settings or grammar files, UNAVAILABLE when an address cannot be
-  // bound.
+  // Validates options, loads grammars and the access file and starts
+  // serving. INVALID_ARGUMENT for bad settings, grammar or access files or
+  // plaintext on a non-loopback address (unless allowed), NOT_FOUND or
+  // PERMISSION_DENIED for files it cannot or must not read, UNAVAILABLE
+  // when an address cannot be bound.
   static absl::StatusOr<std::unique_ptr<DiverLinkServer>> Start(
       const ServerOptions& options);
 
@@ -47,10 +50,12 @@ class DiverLinkServer {
   void Shutdown();
 
  private:
-  DiverLinkServer(const ServerOptions& options, SessionDefaults defaults);
+  DiverLinkServer(const ServerOptions& options, SessionDefaults defaults,
+                  std::unique_ptr<const AccessPolicy> access);
   void ReapLoop();
 
   const ServerOptions options_;
+  const std::unique_ptr<const AccessPolicy> access_;  // Null: no auth.
   SessionRegistry registry_;
   DiverLinkService service_;
   std::unique_ptr<grpc::Server> server_;

@@ -56,9 +56,54 @@ bool DiverLinkService::WaitForStreamsToEnd(absl::Time deadline) {
 }
 
 DiverLinkService::DiverLinkService(SessionRegistry& registry,
-                                   SessionDefaults analysis_defaults)
+                                   SessionDefaults analysis_defaults,
+                                   const AccessPolicy* access)
     : registry_(registry),
-      analysis_defaults_(Untracked(std::move(analysis_defaults))) {}
+      analysis_defaults_(Untracked(std::move(analysis_defaults))),
+      access_(access) {}
+
+absl::StatusOr<const Caller*> DiverLinkService::Authenticate(
+    const grpc::ServerContext& context) const {
+  if (access_ == nullptr) return nullptr;
+  const auto& metadata = context.client_metadata();
+  const auto it = metadata.find("authorization");
+  const absl::string_view value =
+      it == metadata.end()
+          ? absl::string_view()
+          : absl::string_view(it->second.data(), it->second.size());
+  auto caller = access_->Authenticate(value);
+  if (!caller.ok()) {
+    LOG_INFO("unauthenticated call from ", context.peer(), ": ",
+             caller.status().message());
+  }
+  return caller;
+}
+
+absl::Status DiverLinkService::Allow(const grpc::ServerContext& context,
+                                     const Caller* caller, Action action,
+                                     const SessionTarget& target) const {
+  if (caller == nullptr) return absl::OkStatus();
+  absl::Status allowed = Authorize(*caller, action, target);
+  if (!allowed.ok()) {
+    LOG_INFO("refused from ", context.peer(), ": ", allowed.message());
+  }
+  return allowed;
+}
+
+absl::StatusOr<std::shared_ptr<Session>> DiverLinkService::FindAllowed(
+    const grpc::ServerContext& context, const std::string& name,
+    Action action) {
+  auto caller = Authenticate(context);
+  if (!caller.ok()) return caller.status();
+  auto session = FindByName(name);
+  if (!session.ok()) return session.status();
+  if (absl::Status s = Allow(context, *caller, action,
+                             {(*session)->robot_id(), (*session)->owner()});
+      !s.ok()) {
+    return s;
+  }
+  return session;
+}
 
 grpc::Status DiverLinkService::StreamSession(
     grpc::ServerContext* context,
@@ -66,6 +111,8 @@ grpc::Status DiverLinkService::StreamSession(
                              v1::StreamSessionRequest>* stream) {
   StreamScope scope(*this);
   if (draining_.load()) return Draining();
+  auto caller = Authenticate(*context);
+  if (!caller.ok()) return ToGrpc(caller.status());
   v1::StreamSessionRequest request;
   if (!stream->Read(&request))
     return grpc::Status::OK;  // Client left before opening.
@@ -73,8 +120,17 @@ grpc::Status DiverLinkService::StreamSession(
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                         "the first message of a stream must be `open`");
   }
+  const v1::OpenSession& open = request.open();
   auto attachment = registry_.Open(
-      request.open(), [context] { context->TryCancel(); }, absl::Now());
+      open, *caller == nullptr ? std::string() : (*caller)->identity,
+      [&](const Session* existing) {
+        return existing == nullptr
+                   ? Allow(*context, *caller, Action::kStream,
+                           {open.robot().robot_id(), ""})
+                   : Allow(*context, *caller, Action::kStream,
+                           {existing->robot_id(), existing->owner()});
+      },
+      [context] { context->TryCancel(); }, absl::Now());
   if (!attachment.ok()) {
     LOG_INFO("open refused for session \"", request.open().session_id(),
              "\" from ", context->peer(), ": ", attachment.status().ToString());
@@ -116,8 +172,14 @@ grpc::Status DiverLinkService::StreamSession(
 }
 
 grpc::Status DiverLinkService::AnalyzeImage(
-    grpc::ServerContext*, const v1::AnalyzeImageRequest* request,
+    grpc::ServerContext* context, const v1::AnalyzeImageRequest* request,
     v1::AnalyzeImageResponse* response) {
+  auto caller = Authenticate(*context);
+  if (!caller.ok()) return ToGrpc(caller.status());
+  if (absl::Status s = Allow(*context, *caller, Action::kAnalyze, {"", ""});
+      !s.ok()) {
+    return ToGrpc(s);
+  }
   // One frame through a throwaway session: the same checks and pipelines as
   // a stream, with no state kept.
   if (request->pipelines().diver_detector() == v1::DIVER_DETECTOR_MDPM) {
@@ -162,8 +224,14 @@ absl::StatusOr<std::shared_ptr<Session>> DiverLinkService::FindByName(
 }
 
 grpc::Status DiverLinkService::ListSessions(
-    grpc::ServerContext*, const v1::ListSessionsRequest* request,
+    grpc::ServerContext* context, const v1::ListSessionsRequest* request,
     v1::ListSessionsResponse* response) {
+  auto caller = Authenticate(*context);
+  if (!caller.ok()) return ToGrpc(caller.status());
+  if (absl::Status s = Allow(*context, *caller, Action::kList, {"", ""});
+      !s.ok()) {
+    return ToGrpc(s);
+  }
   if (request->page_size() < 0) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                         "page_size: must not be negative");
@@ -176,6 +244,11 @@ grpc::Status DiverLinkService::ListSessions(
   int count = 0;
   for (const std::shared_ptr<Session>& s : registry_.List(absl::Now())) {
     if (!after.empty() && s->id() <= after) continue;
+    // A console sees the sessions of its robots only.
+    if (*caller != nullptr &&
+        !Authorize(**caller, Action::kRead, {s->robot_id(), s->owner()}).ok()) {
+      continue;
+    }
     if (count == page_size) {
       response->set_next_page_token(response->sessions(count - 1).session_id());
       break;
@@ -186,19 +259,20 @@ grpc::Status DiverLinkService::ListSessions(
   return grpc::Status::OK;
 }
 
-grpc::Status DiverLinkService::GetSession(grpc::ServerContext*,
+grpc::Status DiverLinkService::GetSession(grpc::ServerContext* context,
                                           const v1::GetSessionRequest* request,
                                           v1::Session* response) {
-  auto session = FindByName(request->name());
+  auto session = FindAllowed(*context, request->name(), Action::kRead);
   if (!session.ok()) return ToGrpc(session.status());
   (*session)->Snapshot(*response);
   return grpc::Status::OK;
 }
 
 grpc::Status DiverLinkService::UpdateSession(
-    grpc::ServerContext*, const v1::UpdateSessionRequest* request,
+    grpc::ServerContext* context, const v1::UpdateSessionRequest* request,
     v1::Session* response) {
-  auto session = FindByName(request->session().name());
+  auto session =
+      FindAllowed(*context, request->session().name(), Action::kOperate);
   if (!session.ok()) return ToGrpc(session.status());
   if (request->update_mask().paths_size() == 0) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
@@ -218,7 +292,7 @@ grpc::Status DiverLinkService::UpdateSession(
 grpc::Status DiverLinkService::ResetSession(
     grpc::ServerContext* context, const v1::ResetSessionRequest* request,
     v1::Session* response) {
-  auto session = FindByName(request->name());
+  auto session = FindAllowed(*context, request->name(), Action::kOperate);
   if (!session.ok()) return ToGrpc(session.status());
   (*session)->Reset();
   LOG_INFO("session ", (*session)->id(), " reset by ", context->peer());
@@ -229,10 +303,9 @@ grpc::Status DiverLinkService::ResetSession(
 grpc::Status DiverLinkService::CloseSession(
     grpc::ServerContext* context, const v1::CloseSessionRequest* request,
     google::protobuf::Empty*) {
-  if (!absl::StartsWith(request->name(), kNamePrefix)) {
-    return ToGrpc(FindByName(request->name()).status());
-  }
-  const std::string id = request->name().substr(sizeof(kNamePrefix) - 1);
+  auto session = FindAllowed(*context, request->name(), Action::kClose);
+  if (!session.ok()) return ToGrpc(session.status());
+  const std::string& id = (*session)->id();
   if (absl::Status s = registry_.Close(id); !s.ok()) return ToGrpc(s);
   LOG_INFO("session ", id, " closed by ", context->peer());
   return grpc::Status::OK;
@@ -243,7 +316,7 @@ grpc::Status DiverLinkService::WatchSession(
     grpc::ServerWriter<v1::WatchSessionResponse>* writer) {
   StreamScope scope(*this);
   if (draining_.load()) return Draining();
-  auto session = FindByName(request->name());
+  auto session = FindAllowed(*context, request->name(), Action::kRead);
   if (!session.ok()) return ToGrpc(session.status());
   auto watcher = (*session)->AddWatcher(
       request->has_preview() ? &request->preview() : nullptr);

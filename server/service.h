@@ -6,7 +6,8 @@
 //
 // Thread-safe: gRPC calls it from many threads. Each stream runs in its own
 // handler thread (synchronous API), so a session's frames are processed in
-// order and sessions run in parallel.
+// order and sessions run in parallel. With an access policy every call
+// carries a bearer token, checked before anything else is done.
 
 #ifndef DIVERLINK_SERVER_SERVICE_H_
 #define DIVERLINK_SERVER_SERVICE_H_
@@ -15,14 +16,16 @@
 
 #include "absl/synchronization/mutex.h"
 #include "diverlink/v1/diverlink.grpc.pb.h"
+#include "server/access.h"
 #include "server/session_registry.h"
 
 namespace diverlink::server {
 
 class DiverLinkService final : public v1::DiverLink::Service {
  public:
-  DiverLinkService(SessionRegistry& registry,
-                   SessionDefaults analysis_defaults);
+  // `access` (null: no authentication) must outlive the service.
+  DiverLinkService(SessionRegistry& registry, SessionDefaults analysis_defaults,
+                   const AccessPolicy* access = nullptr);
 
   // Asks every stream and watch to end after its current message; new
   // streams are refused with UNAVAILABLE.
@@ -61,12 +64,25 @@ class DiverLinkService final : public v1::DiverLink::Service {
  private:
   // The session a resource name ("sessions/{id}") names.
   absl::StatusOr<std::shared_ptr<Session>> FindByName(const std::string& name);
+  // The caller a call's token names: null when the server asks for no
+  // tokens, UNAUTHENTICATED for a missing or unknown one.
+  absl::StatusOr<const Caller*> Authenticate(
+      const grpc::ServerContext& context) const;
+  // OK when `caller` (null: anyone) may do `action` on `target`; refusals
+  // are logged with the peer and identity.
+  absl::Status Allow(const grpc::ServerContext& context, const Caller* caller,
+                     Action action, const SessionTarget& target) const;
+  // Authenticate, FindByName, then Allow `action` on that session.
+  absl::StatusOr<std::shared_ptr<Session>> FindAllowed(
+      const grpc::ServerContext& context, const std::string& name,
+      Action action);
 
   // Counts a streaming handler while it runs.
   class StreamScope;
 
   SessionRegistry& registry_;
   const SessionDefaults analysis_defaults_;
+  const AccessPolicy* const access_;
   std::atomic<bool> draining_{false};
   absl::Mutex mu_;
   int active_streams_ ABSL_GUARDED_BY(mu_) = 0;

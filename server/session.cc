@@ -161,7 +161,7 @@ void SetBox(const cv::Rect2f& r, int width, int height, v1::BoundingBox& px,
 
 absl::StatusOr<std::shared_ptr<Session>> Session::Create(
     std::string id, const v1::OpenSession& open,
-    const SessionDefaults& defaults, absl::Time now) {
+    const SessionDefaults& defaults, absl::Time now, std::string owner) {
   if (absl::Status s = CheckPipelines(open.pipelines(), defaults); !s.ok())
     return s;
 
@@ -244,9 +244,10 @@ absl::StatusOr<std::shared_ptr<Session>> Session::Create(
     default:
       break;
   }
-  return std::shared_ptr<Session>(new Session(
-      std::move(id), open, std::move(grammar_name), std::move(grammar), options,
-      std::move(detector), std::move(recognizer), defaults, now));
+  return std::shared_ptr<Session>(
+      new Session(std::move(id), open, std::move(grammar_name),
+                  std::move(grammar), options, std::move(detector),
+                  std::move(recognizer), defaults, now, std::move(owner)));
 }
 
 Session::Session(
@@ -254,9 +255,10 @@ Session::Session(
     std::shared_ptr<const fsm::Grammar> grammar, fsm::DecoderOptions options,
     std::unique_ptr<perception::DiverDetector> diver_detector,
     std::unique_ptr<perception::GestureRecognizer> gesture_recognizer,
-    const SessionDefaults& defaults, absl::Time now)
+    const SessionDefaults& defaults, absl::Time now, std::string owner)
     : id_(std::move(id)),
       robot_(open.robot()),
+      owner_(std::move(owner)),
       pipelines_(EffectivePipelines(open.pipelines(), defaults)),
       grammar_name_(std::move(grammar_name)),
       max_frame_bytes_(defaults.max_frame_bytes),

@@ -73,15 +73,18 @@ class Session {
   // Builds a session from a stream's open message. INVALID_ARGUMENT for a
   // bad grammar or setting, NOT_FOUND for an unknown grammar name,
   // UNIMPLEMENTED for a pipeline this server does not provide.
+  // `owner` is the identity that opened it ("" without authentication).
   static absl::StatusOr<std::shared_ptr<Session>> Create(
       std::string id, const v1::OpenSession& open,
-      const SessionDefaults& defaults, absl::Time now);
+      const SessionDefaults& defaults, absl::Time now, std::string owner = "");
 
   Session(const Session&) = delete;
   Session& operator=(const Session&) = delete;
   ~Session();
 
   const std::string& id() const { return id_; }
+  const std::string& robot_id() const { return robot_.robot_id(); }
+  const std::string& owner() const { return owner_; }
 
   // Processes one frame into `result` (cleared first). A bad frame gets a
   // non-OK result status and changes no state. Watchers get a copy.
@@ -121,7 +124,7 @@ class Session {
           fsm::DecoderOptions options,
           std::unique_ptr<perception::DiverDetector> diver_detector,
           std::unique_ptr<perception::GestureRecognizer> gesture_recognizer,
-          const SessionDefaults& defaults, absl::Time now);
+          const SessionDefaults& defaults, absl::Time now, std::string owner);
 
   absl::Status CheckFrame(const v1::Frame& frame) const
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
@@ -140,6 +143,7 @@ class Session {
 
   const std::string id_;
   const v1::RobotInfo robot_;
+  const std::string owner_;
   const v1::PipelineConfig pipelines_;
   const std::string grammar_name_;
   const int64_t max_frame_bytes_;

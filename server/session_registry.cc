@@ -35,7 +35,8 @@ std::string SessionRegistry::NewId() {
 }
 
 absl::StatusOr<SessionRegistry::Attachment> SessionRegistry::Open(
-    const v1::OpenSession& open, std::function<void()> cancel, absl::Time now) {
+    const v1::OpenSession& open, const std::string& owner,
+    const Admission& admit, std::function<void()> cancel, absl::Time now) {
   if (!open.session_id().empty() && !IsValidSessionId(open.session_id())) {
     return absl::InvalidArgumentError(absl::StrCat(
         "open.session_id: \"", absl::CEscape(open.session_id().substr(0, 140)),
@@ -48,6 +49,7 @@ absl::StatusOr<SessionRegistry::Attachment> SessionRegistry::Open(
   if (!id.empty()) {
     auto it = sessions_.find(id);
     if (it != sessions_.end()) {
+      if (absl::Status s = admit(it->second.get()); !s.ok()) return s;
       auto token = it->second->Attach(std::move(cancel), open.take_over());
       if (!token.ok()) return token.status();
       return Attachment{it->second, *token, /*resumed=*/true};
@@ -55,12 +57,13 @@ absl::StatusOr<SessionRegistry::Attachment> SessionRegistry::Open(
   } else {
     id = NewId();
   }
+  if (absl::Status s = admit(nullptr); !s.ok()) return s;
   if (static_cast<int>(sessions_.size()) >= max_sessions_) {
     return absl::ResourceExhaustedError(absl::StrCat(
         "the server has ", sessions_.size(), " live sessions (max_sessions ",
         max_sessions_, "); close one or wait for a detached one to expire"));
   }
-  auto session = Session::Create(id, open, defaults_, now);
+  auto session = Session::Create(id, open, defaults_, now, owner);
   if (!session.ok()) return session.status();
   auto token = (*session)->Attach(std::move(cancel), false);
   if (!token.ok()) return token.status();

@@ -37,12 +37,19 @@ class SessionRegistry {
     bool resumed;
   };
 
-  // Opens the session `open` names, or resumes it when it is live and
-  // detached. `cancel` ends the calling stream (on take-over or close).
-  // INVALID_ARGUMENT for a bad id, ALREADY_EXISTS when attached elsewhere
-  // (without take_over), RESOURCE_EXHAUSTED at the session cap, or whatever
-  // Session::Create refuses.
+  // Decides whether a caller may open (existing: null) or resume or take
+  // over (the live session) what an open names; a non-OK status refuses.
+  using Admission = std::function<absl::Status(const Session* existing)>;
+
+  // Opens the session `open` names for `owner` (the caller's identity; ""
+  // without authentication), or resumes it when it is live and detached,
+  // once `admit` allows it. `cancel` ends the calling stream (on take-over
+  // or close). INVALID_ARGUMENT for a bad id, ALREADY_EXISTS when attached
+  // elsewhere (without take_over), RESOURCE_EXHAUSTED at the session cap,
+  // what `admit` refuses, or whatever Session::Create refuses.
   absl::StatusOr<Attachment> Open(const v1::OpenSession& open,
+                                  const std::string& owner,
+                                  const Admission& admit,
                                   std::function<void()> cancel, absl::Time now);
 
   // The stream of `attachment` ended; its session waits `ttl` for a resume.

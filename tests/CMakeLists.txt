@@ -42,6 +42,13 @@ add_dependencies(server_integration_test diverlinkd)
 # GCC 12's -Wrestrict misfires inside gtest's printing of protobuf messages
 # (GCC bug 105329, std::string operator+ inlined).
 target_compile_options(server_integration_test PRIVATE -Wno-restrict)
+# Its ServerTest suite again over TLS, and over mTLS with tokens.
+foreach(transport tls mtls)
+  gtest_discover_tests(server_integration_test TEST_PREFIX "${transport}." TEST_FILTER "ServerTest.*"
+                       DISCOVERY_TIMEOUT 60
+                       PROPERTIES TIMEOUT 120 ENVIRONMENT DIVERLINK_TEST_TRANSPORT=${transport}
+                                  FIXTURES_REQUIRED training_exports)
+endforeach()
 
 # The independent client: Debian's python3-grpcio, with stubs generated at
 # test time from the same .proto.
@@ -99,6 +106,11 @@ add_dependencies(pilot_live_test diverlinkd diverlink-pilot)
 diverlink_test(pilot_closed_loop_test pilot_closed_loop_test.cc diverlink_pilot diverlink_test_support
   TIMEOUT 600)
 add_dependencies(pilot_closed_loop_test diverlinkd)
+
+# Access control: the policy alone, then over TLS and mTLS with a throwaway CA.
+diverlink_test(access_test access_test.cc diverlink_access diverlink_test_support protobuf::libprotobuf)
+diverlink_test(security_test security_test.cc diverlink_client diverlink_test_support absl::strings)
+add_dependencies(security_test diverlinkd)
 
 # The operator's console: its view, and the binary against a real server.
 diverlink_test(console_view_test console_view_test.cc diverlink_console_view absl::strings)

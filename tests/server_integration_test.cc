@@ -5,7 +5,10 @@
 // take-over, caps, expiry, watching, the console RPCs, health, reflection,
 // start-up errors and graceful shutdown.
 
+#include <sys/stat.h>
+
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -16,6 +19,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
+#include "client/connection.h"
 #include "client/scripted_session.h"
 #include "client/session_stream.h"
 #include "diverlink/v1/diverlink.grpc.pb.h"
@@ -102,29 +106,71 @@ std::string Png(int width, int height) {
   return std::string(buf.begin(), buf.end());
 }
 
+// DIVERLINK_TEST_TRANSPORT picks how ServerTest reaches its server:
+// unset, plaintext; "tls", TLS with a throwaway CA (tests/tls/make-certs.sh);
+// "mtls", mutual TLS with every call carrying an admin token.
 class ServerTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new std::string(testing::MakeTempDir());
+    connection_ = new client::ConnectionOptions();
     // A config file sets what has no flag, so the file path is tested too.
     WriteFile(*dir_ + "/diverlinkd.textproto",
               "max_frame_bytes: 65536\n"
               "watch_queue_size: 4\n"
               "session_ttl { seconds: 30 }\n");
-    auto server = testing::ServerProcess::Start(
-        {"--config=" + *dir_ + "/diverlinkd.textproto", "--max_sessions=50"});
+    std::vector<std::string> args = {
+        "--config=" + *dir_ + "/diverlinkd.textproto", "--max_sessions=50"};
+    const char* transport = std::getenv("DIVERLINK_TEST_TRANSPORT");
+    const std::string mode = transport == nullptr ? "" : transport;
+    if (mode == "tls" || mode == "mtls") {
+      ASSERT_EQ(std::system(absl::StrCat(DIVERLINK_SOURCE_DIR,
+                                         "/tests/tls/make-certs.sh ", *dir_,
+                                         " > /dev/null")
+                                .c_str()),
+                0);
+      args.push_back("--tls_cert=" + *dir_ + "/server.pem");
+      args.push_back("--tls_key=" + *dir_ + "/server.key");
+      connection_->tls_ca_file = *dir_ + "/ca.pem";
+    }
+    if (mode == "mtls") {
+      args.push_back("--tls_client_ca=" + *dir_ + "/ca.pem");
+      connection_->tls_cert_file = *dir_ + "/client.pem";
+      connection_->tls_key_file = *dir_ + "/client.key";
+      const std::string access = *dir_ + "/access.textproto";
+      WriteFile(access,
+                "credential { identity: \"ci\" role: ADMIN token: "
+                "\"integration-admin-token-7c1e\" }\n");
+      ASSERT_EQ(chmod(access.c_str(), 0600), 0);
+      WriteFile(*dir_ + "/admin.token", "integration-admin-token-7c1e\n");
+      args.push_back("--access_file=" + access);
+      connection_->token_file = *dir_ + "/admin.token";
+    } else if (!mode.empty() && mode != "tls") {
+      FAIL() << "DIVERLINK_TEST_TRANSPORT: \"" << mode
+             << "\" is not tls or mtls";
+    }
+    auto server = testing::ServerProcess::Start(args);
     ASSERT_TRUE(server.ok()) << server.status();
     server_ = server->release();
+    connection_->address = server_->address();
   }
   static void TearDownTestSuite() {
     EXPECT_EQ(server_->Stop(), 0) << server_->Log();
     delete server_;
+    delete connection_;
     delete dir_;
   }
 
+  // A channel to the suite's server, over its transport.
+  static std::shared_ptr<grpc::Channel> Channel(
+      grpc::ChannelArguments args = grpc::ChannelArguments()) {
+    auto channel = client::OpenChannel(*connection_, std::move(args));
+    EXPECT_TRUE(channel.ok()) << channel.status();
+    return *channel;
+  }
+
   void SetUp() override {
-    channel_ = grpc::CreateChannel(server_->address(),
-                                   grpc::InsecureChannelCredentials());
+    channel_ = Channel();
     stub_ = v1::DiverLink::NewStub(channel_);
   }
 
@@ -187,12 +233,14 @@ class ServerTest : public ::testing::Test {
 
   static std::string* dir_;
   static testing::ServerProcess* server_;
+  static client::ConnectionOptions* connection_;
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::DiverLink::Stub> stub_;
 };
 
 std::string* ServerTest::dir_ = nullptr;
 testing::ServerProcess* ServerTest::server_ = nullptr;
+client::ConnectionOptions* ServerTest::connection_ = nullptr;
 
 TEST_F(ServerTest, SixInstructionsComeBackStructuredAndInOrder) {
   auto stream = Open("six");
@@ -595,8 +643,7 @@ TEST_F(ServerTest, SlowWatcherLosesResultsAndIsToldButNeverSlowsTheRobot) {
   grpc::ChannelArguments args;
   args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
   args.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, 16 * 1024);
-  auto watch_stub = v1::DiverLink::NewStub(grpc::CreateCustomChannel(
-      server_->address(), grpc::InsecureChannelCredentials(), args));
+  auto watch_stub = v1::DiverLink::NewStub(Channel(args));
   Watch watching = StartWatch("slow-watch", watch_stub.get());
   auto& watch = watching.reader;
 

@@ -28,6 +28,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/time/clock.h"
+#include "client/connection_flags.h"
 #include "client/console/record.h"
 #include "client/console/view.h"
 #include "client/session_stream.h"
@@ -227,8 +228,12 @@ absl::Status Run(const std::vector<char*>& args) {
       "| reset SESSION | set-hold SESSION FRAMES | close SESSION";
   if (args.size() < 2) return absl::InvalidArgumentError(usage);
   const std::string command = args[1];
-  auto stub = v1::DiverLink::NewStub(grpc::CreateChannel(
-      absl::GetFlag(FLAGS_server), grpc::InsecureChannelCredentials()));
+  client::ConnectionOptions connection;
+  connection.address = absl::GetFlag(FLAGS_server);
+  auto channel =
+      client::OpenChannel(client::WithConnectionFlags(std::move(connection)));
+  if (!channel.ok()) return channel.status();
+  auto stub = v1::DiverLink::NewStub(*channel);
   if (command == "list" && args.size() == 2) return List(*stub);
   if (command == "watch" && args.size() == 3) return Watch(*stub, args[2]);
   if (command == "reset" && args.size() == 3) return Reset(*stub, args[2]);

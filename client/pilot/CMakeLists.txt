@@ -36,7 +36,7 @@ include(udp.cmake)
 include(ros.cmake)
 
 add_executable(diverlink-pilot main.cc)
-target_link_libraries(diverlink-pilot PRIVATE diverlink_pilot diverlink_pilot_udp diverlink_common
+target_link_libraries(diverlink-pilot PRIVATE diverlink_pilot diverlink_pilot_udp diverlink_connection_flags diverlink_common
                       absl::flags absl::flags_parse absl::flags_usage absl::strings diverlink_warnings)
 if(TARGET diverlink_pilot_ros)
   target_link_libraries(diverlink-pilot PRIVATE diverlink_pilot_ros)

@@ -23,6 +23,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
+#include "client/connection_flags.h"
 #include "client/pilot/closed_loop.h"
 #include "client/pilot/config.h"
 #include "client/pilot/controller.h"
@@ -125,10 +126,18 @@ absl::Status Run() {
   policy.max = FromProto(config.server().reconnect_max());
   PilotLog& events = **log;
   Controller& brain = **controller;
+  client::ConnectionOptions connection;
+  connection.address = config.server().address();
+  connection.tls_ca_file = config.server().tls_ca_file();
+  connection.tls_cert_file = config.server().tls_cert_file();
+  connection.tls_key_file = config.server().tls_key_file();
+  connection.tls_server_name = config.server().tls_server_name();
+  connection.token_file = config.server().token_file();
+  auto channel =
+      client::OpenChannel(client::WithConnectionFlags(std::move(connection)));
+  if (!channel.ok()) return channel.status();
   SessionLink session(
-      grpc::CreateChannel(config.server().address(),
-                          grpc::InsecureChannelCredentials()),
-      OpenRequest(config), policy,
+      *channel, OpenRequest(config), policy,
       [&events, &brain](const v1::SessionOpened& opened) {
         brain.OnSessionOpened(opened.resumed());
         events.Event(
