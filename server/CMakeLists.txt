@@ -10,7 +10,8 @@ target_link_libraries(diverlink_access PUBLIC diverlink_access_proto absl::statu
                       absl::strings PRIVATE diverlink_common OpenSSL::Crypto diverlink_warnings)
 
 add_library(diverlink_server STATIC
-  convert.cc log.cc options.cc server.cc service.cc session.cc session_registry.cc watch_queue.cc)
+  convert.cc frame_queue.cc log.cc options.cc server.cc service.cc session.cc session_registry.cc
+  watch_queue.cc)
 target_include_directories(diverlink_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_server
   PUBLIC diverlink_api_proto diverlink_access diverlink_fsm diverlink_perception gRPC::grpc++

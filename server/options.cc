@@ -68,6 +68,8 @@ absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
   if (config.has_watch_queue_size()) {
     options.watch_queue_size = static_cast<int>(config.watch_queue_size());
   }
+  if (config.has_frame_queue_size())
+    options.frame_queue_size = static_cast<int>(config.frame_queue_size());
   if (config.has_max_preview_side())
     options.max_preview_side = static_cast<int>(config.max_preview_side());
   if (config.has_max_preview_fps())
@@ -126,6 +128,8 @@ absl::Status ValidateOptions(const ServerOptions& o) {
     return bad("max_watchers_per_session: must be >= 0");
   if (o.watch_queue_size < 1)
     return bad("watch_queue_size: must be at least 1");
+  if (o.frame_queue_size < 1 || o.frame_queue_size > 64)
+    return bad("frame_queue_size: must be 1-64");
   if (o.max_preview_side < 16 || o.max_preview_side > 4096)
     return bad("max_preview_side: must be 16-4096");
   if (!(o.max_preview_fps > 0 && o.max_preview_fps <= 100))

@@ -35,6 +35,7 @@ struct ServerOptions {
   int max_image_height = 4096;
   int max_watchers_per_session = 8;
   int watch_queue_size = 64;
+  int frame_queue_size = 1;
   int max_preview_side = 640;
   float max_preview_fps = 5;
   absl::Duration shutdown_grace = absl::Seconds(5);

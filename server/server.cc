@@ -135,6 +135,7 @@ absl::StatusOr<SessionDefaults> LoadSessionDefaults(
   d.image_limits.max_height = options.max_image_height;
   d.max_watchers = options.max_watchers_per_session;
   d.watch_queue_size = options.watch_queue_size;
+  d.frame_queue_size = options.frame_queue_size;
   d.max_preview_side = options.max_preview_side;
   d.max_preview_fps = options.max_preview_fps;
   auto diver_model = LoadModelSetting(

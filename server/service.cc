@@ -2,13 +2,16 @@
 
 #include "server/service.h"
 
+#include <atomic>
 #include <string>
+#include <thread>
 #include <utility>
 
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "server/convert.h"
+#include "server/frame_queue.h"
 #include "server/log.h"
 
 namespace diverlink::server {
@@ -147,14 +150,32 @@ grpc::Status DiverLinkService::StreamSession(
   opened->set_resumed(attachment->resumed);
   bool writing = stream->Write(response);
 
+  // A reader thread keeps taking frames off the wire while this one
+  // processes, so a robot whose camera outruns the server has its stale
+  // frames dropped (reported in the next result) rather than queued in the
+  // transport (frame_queue.h).
+  FrameQueue frames(analysis_defaults_.frame_queue_size);
+  std::atomic<bool> stop_reading{false};
+  std::thread reader([&] {
+    v1::StreamSessionRequest next;
+    while (stream->Read(&next)) {
+      if (stop_reading.load()) break;
+      frames.Push(Arrival{std::move(next), absl::Now()});
+      next.Clear();
+    }
+    frames.Close();
+  });
   grpc::Status status = grpc::Status::OK;
-  while (writing && stream->Read(&request)) {
-    const absl::Time received = absl::Now();
+  Arrival arrival;
+  uint32_t dropped = 0;
+  while (writing && frames.Pop(arrival, dropped)) {
     v1::FrameResult* result = response.mutable_result();
-    if (request.has_frame()) {
-      session.ProcessFrame(request.frame(), received, *result);
+    if (arrival.request.has_frame()) {
+      session.ProcessFrame(arrival.request.frame(), arrival.received, dropped,
+                           *result);
     } else {
       result->Clear();
+      result->set_dropped_frames(dropped);
       result->mutable_status()->set_code(grpc::StatusCode::INVALID_ARGUMENT);
       result->mutable_status()->set_message(
           "expected a frame: the session is already open");
@@ -165,6 +186,12 @@ grpc::Status DiverLinkService::StreamSession(
       break;
     }
   }
+  // The reader ends at the client's next message or half-close; a client
+  // that is gone is cancelled so that its Read returns now.
+  stop_reading.store(true);
+  frames.Abandon();
+  if (!writing) context->TryCancel();
+  reader.join();
   registry_.Detach(*attachment, absl::Now());
   LOG_INFO("stream of session ", session.id(), " ended",
            context->IsCancelled() ? " (cancelled)" : "");
@@ -199,7 +226,7 @@ grpc::Status DiverLinkService::AnalyzeImage(
   v1::Frame frame;
   *frame.mutable_image() = request->image();
   v1::FrameResult result;
-  (*session)->ProcessFrame(frame, absl::Now(), result);
+  (*session)->ProcessFrame(frame, absl::Now(), /*dropped_before=*/0, result);
   if (result.status().code() != 0) {
     return grpc::Status(static_cast<grpc::StatusCode>(result.status().code()),
                         result.status().message());

@@ -298,15 +298,17 @@ absl::Status Session::CheckFrame(const v1::Frame& frame) const {
 }
 
 void Session::ProcessFrame(const v1::Frame& frame, absl::Time received,
-                           v1::FrameResult& result) {
+                           uint32_t dropped_before, v1::FrameResult& result) {
   result.Clear();
   result.set_sequence(frame.sequence());
+  result.set_dropped_frames(dropped_before);
   const absl::Time capture_time =
       frame.has_capture_time() ? FromProto(frame.capture_time()) : received;
   ToProto(capture_time, *result.mutable_capture_time());
 
   absl::MutexLock lock(&mu_);
-  stats_.set_frames_received(stats_.frames_received() + 1);
+  stats_.set_frames_received(stats_.frames_received() + 1 + dropped_before);
+  stats_.set_frames_dropped(stats_.frames_dropped() + dropped_before);
   absl::Status status = CheckFrame(frame);
 
   std::optional<fsm::GesturePair> observation;
@@ -678,7 +680,7 @@ void Session::Snapshot(v1::Session& out) const {
     ToProto(expire_time_, *out.mutable_expire_time());
   }
   *out.mutable_stats() = stats_;
-  const uint64_t processed = stats_.frames_received();
+  const uint64_t processed = stats_.frames_received() - stats_.frames_dropped();
   if (processed > 0) {
     ToProto(latency_sum_ / static_cast<int64_t>(processed),
             *out.mutable_stats()->mutable_mean_latency());

@@ -45,6 +45,9 @@ struct SessionDefaults {
   int64_t max_frame_bytes = 8 << 20;
   perception::ImageLimits image_limits;
   int max_watchers = 8;
+  // Frames a stream may hold waiting while one is processed; beyond, the
+  // oldest waiting is dropped.
+  int frame_queue_size = 1;
   int watch_queue_size = 64;
   // The largest and most frequent previews a watcher may ask for.
   int max_preview_side = 640;
@@ -86,10 +89,12 @@ class Session {
   const std::string& robot_id() const { return robot_.robot_id(); }
   const std::string& owner() const { return owner_; }
 
-  // Processes one frame into `result` (cleared first). A bad frame gets a
-  // non-OK result status and changes no state. Watchers get a copy.
+  // Processes one frame into `result` (cleared first); `dropped_before`
+  // frames of the stream were dropped unprocessed since the previous one.
+  // A bad frame gets a non-OK result status and changes no decoder state.
+  // Watchers get a copy.
   void ProcessFrame(const v1::Frame& frame, absl::Time received,
-                    v1::FrameResult& result);
+                    uint32_t dropped_before, v1::FrameResult& result);
 
   // Attaches a stream; `cancel` ends it when another stream takes over or the
   // session is closed. Returns a token for Detach, or ALREADY_EXISTS when a

@@ -107,6 +107,8 @@ diverlink_test(pilot_closed_loop_test pilot_closed_loop_test.cc diverlink_pilot 
   TIMEOUT 600)
 add_dependencies(pilot_closed_loop_test diverlinkd)
 
+diverlink_test(frame_queue_test frame_queue_test.cc diverlink_server)
+
 # Access control: the policy alone, then over TLS and mTLS with a throwaway CA.
 diverlink_test(access_test access_test.cc diverlink_access diverlink_test_support protobuf::libprotobuf)
 diverlink_test(security_test security_test.cc diverlink_client diverlink_test_support absl::strings)

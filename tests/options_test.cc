@@ -41,6 +41,7 @@ TEST(OptionsTest, ShippedExampleConfigHoldsTheBuiltInDefaults) {
   EXPECT_EQ(from_file.max_watchers_per_session,
             defaults.max_watchers_per_session);
   EXPECT_EQ(from_file.watch_queue_size, defaults.watch_queue_size);
+  EXPECT_EQ(from_file.frame_queue_size, defaults.frame_queue_size);
   EXPECT_EQ(from_file.max_preview_side, defaults.max_preview_side);
   EXPECT_EQ(from_file.max_preview_fps, defaults.max_preview_fps);
   EXPECT_EQ(from_file.shutdown_grace, defaults.shutdown_grace);

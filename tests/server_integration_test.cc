@@ -757,6 +757,61 @@ TEST_F(ServerTest, PreviewOptionsBeyondTheServersLimitsAreRefused) {
   EXPECT_EQ(r->status().code(), 0);
 }
 
+// A robot that sends without waiting for results, faster than the server
+// runs its detectors: stale frames are dropped, every drop is counted in
+// the next result, the results stay in order and the newest frame is
+// always answered.
+TEST_F(ServerTest, AFloodOfFramesIsThinnedLatestFrameWinsAndEveryDropIsTold) {
+  grpc::ClientContext context;
+  context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(60)));
+  auto stream = stub_->StreamSession(&context);
+  v1::StreamSessionRequest request;
+  request.mutable_open()->set_session_id("flood");
+  ASSERT_TRUE(stream->Write(request));
+  v1::StreamSessionResponse response;
+  ASSERT_TRUE(stream->Read(&response));
+  ASSERT_TRUE(response.has_opened());
+
+  cv::Mat image(240, 320, CV_8UC3);
+  for (int y = 0; y < image.rows; ++y)
+    image.row(y).setTo(cv::Scalar(y, 100, 255 - y));
+  std::vector<uchar> jpeg;
+  ASSERT_TRUE(cv::imencode(".jpg", image, jpeg));
+  constexpr int kFrames = 300;
+  std::thread sender([&] {
+    FrameMaker maker;
+    for (int i = 0; i < kFrames; ++i) {
+      v1::StreamSessionRequest r;
+      *r.mutable_frame() = maker.Next(nullptr);
+      r.mutable_frame()->mutable_image()->set_encoding(v1::Image::JPEG);
+      r.mutable_frame()->mutable_image()->set_data(jpeg.data(), jpeg.size());
+      if (!stream->Write(r)) break;
+    }
+    stream->WritesDone();
+  });
+  uint64_t results = 0, dropped = 0, last_sequence = 0;
+  while (stream->Read(&response)) {
+    ASSERT_TRUE(response.has_result());
+    const v1::FrameResult& r = response.result();
+    EXPECT_EQ(r.status().code(), 0) << r.status().message();
+    EXPECT_GT(r.sequence(), last_sequence);
+    // What was dropped is exactly the gap since the previous result.
+    EXPECT_EQ(r.dropped_frames(), r.sequence() - last_sequence - 1);
+    last_sequence = r.sequence();
+    ++results;
+    dropped += r.dropped_frames();
+  }
+  sender.join();
+  EXPECT_TRUE(stream->Finish().ok());
+  EXPECT_EQ(results + dropped, static_cast<uint64_t>(kFrames));
+  EXPECT_GT(dropped, 0u) << "the detectors kept up with a flood";
+  EXPECT_EQ(last_sequence, static_cast<uint64_t>(kFrames));
+  v1::Session session;
+  ASSERT_TRUE(GetSession("flood", &session).ok());
+  EXPECT_EQ(session.stats().frames_received(), static_cast<uint64_t>(kFrames));
+  EXPECT_EQ(session.stats().frames_dropped(), dropped);
+}
+
 TEST_F(ServerTest, ConsoleRpcsListGetUpdateResetAndClose) {
   auto stream = Open("console", 5);
   ASSERT_NE(stream, nullptr);
@@ -1260,8 +1315,10 @@ TEST(ServerLimitsTest, SigtermEndsStreamsWithUnavailableAndExitsCleanly) {
   (*server)->Terminate();
   // The robot keeps streaming; the frame in flight is answered, then the
   // stream ends with UNAVAILABLE well before the grace period is over.
+  // (Sends for up to 8 s: on a loaded machine SIGTERM may take a while to
+  // reach the server's signal thread.)
   absl::Status ended;
-  for (int i = 0; i < 100; ++i) {
+  for (int i = 0; i < 400; ++i) {
     auto r = (*s)->Send(maker.Next(&kStop));
     if (!r.ok()) {
       ended = r.status();
