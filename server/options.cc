@@ -50,6 +50,10 @@ absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
     options.abandon_timeout = FromProto(config.abandon_timeout());
   if (config.has_max_sessions())
     options.max_sessions = static_cast<int>(config.max_sessions());
+  if (config.has_max_sessions_per_identity()) {
+    options.max_sessions_per_identity =
+        static_cast<int>(config.max_sessions_per_identity());
+  }
   if (config.has_session_ttl())
     options.session_ttl = FromProto(config.session_ttl());
   if (config.has_max_frame_bytes()) {
@@ -115,6 +119,8 @@ absl::Status ValidateOptions(const ServerOptions& o) {
   if (o.abandon_timeout <= absl::ZeroDuration())
     return bad("abandon_timeout: must be positive");
   if (o.max_sessions < 1) return bad("max_sessions: must be at least 1");
+  if (o.max_sessions_per_identity < 1)
+    return bad("max_sessions_per_identity: must be at least 1");
   if (o.session_ttl <= absl::ZeroDuration())
     return bad("session_ttl: must be positive");
   if (o.max_frame_bytes < 1024 || o.max_frame_bytes > (int64_t{256} << 20)) {

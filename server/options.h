@@ -29,6 +29,7 @@ struct ServerOptions {
   int hold_frames = 10;
   absl::Duration abandon_timeout = absl::Seconds(30);
   int max_sessions = 64;
+  int max_sessions_per_identity = 8;
   absl::Duration session_ttl = absl::Seconds(60);
   int64_t max_frame_bytes = 8 << 20;
   int max_image_width = 4096;

@@ -182,7 +182,8 @@ DiverLinkServer::DiverLinkServer(const ServerOptions& options,
                                  std::unique_ptr<const AccessPolicy> access)
     : options_(options),
       access_(std::move(access)),
-      registry_(defaults, options.max_sessions, options.session_ttl),
+      registry_(defaults, options.max_sessions,
+                options.max_sessions_per_identity, options.session_ttl),
       service_(registry_, defaults, access_.get()) {}
 
 absl::StatusOr<std::unique_ptr<DiverLinkServer>> DiverLinkServer::Start(

@@ -2,6 +2,7 @@
 
 #include "server/session_registry.h"
 
+#include <algorithm>
 #include <random>
 #include <utility>
 
@@ -24,8 +25,11 @@ bool IsValidSessionId(const std::string& id) {
 }
 
 SessionRegistry::SessionRegistry(SessionDefaults defaults, int max_sessions,
-                                 absl::Duration ttl)
-    : defaults_(std::move(defaults)), max_sessions_(max_sessions), ttl_(ttl) {}
+                                 int max_per_owner, absl::Duration ttl)
+    : defaults_(std::move(defaults)),
+      max_sessions_(max_sessions),
+      max_per_owner_(max_per_owner),
+      ttl_(ttl) {}
 
 std::string SessionRegistry::NewId() {
   // Unpredictable enough that a client cannot guess another robot's id, and
@@ -62,6 +66,17 @@ absl::StatusOr<SessionRegistry::Attachment> SessionRegistry::Open(
     return absl::ResourceExhaustedError(absl::StrCat(
         "the server has ", sessions_.size(), " live sessions (max_sessions ",
         max_sessions_, "); close one or wait for a detached one to expire"));
+  }
+  if (!owner.empty()) {
+    const auto owned = std::count_if(
+        sessions_.begin(), sessions_.end(),
+        [&](const auto& entry) { return entry.second->owner() == owner; });
+    if (owned >= max_per_owner_) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "\"", owner, "\" has ", owned,
+          " live sessions (max_sessions_per_identity ", max_per_owner_,
+          "); close one or wait for a detached one to expire"));
+    }
   }
   auto session = Session::Create(id, open, defaults_, now, owner);
   if (!session.ok()) return session.status();

@@ -25,7 +25,9 @@ namespace diverlink::server {
 
 class SessionRegistry {
  public:
-  SessionRegistry(SessionDefaults defaults, int max_sessions,
+  // At most `max_sessions` live sessions, and `max_per_owner` opened by
+  // one identity (sessions without an owner count only towards the first).
+  SessionRegistry(SessionDefaults defaults, int max_sessions, int max_per_owner,
                   absl::Duration ttl);
 
   SessionRegistry(const SessionRegistry&) = delete;
@@ -45,7 +47,8 @@ class SessionRegistry {
   // without authentication), or resumes it when it is live and detached,
   // once `admit` allows it. `cancel` ends the calling stream (on take-over
   // or close). INVALID_ARGUMENT for a bad id, ALREADY_EXISTS when attached
-  // elsewhere (without take_over), RESOURCE_EXHAUSTED at the session cap,
+  // elsewhere (without take_over), RESOURCE_EXHAUSTED at the session cap
+  // or the owner's,
   // what `admit` refuses, or whatever Session::Create refuses.
   absl::StatusOr<Attachment> Open(const v1::OpenSession& open,
                                   const std::string& owner,
@@ -80,6 +83,7 @@ class SessionRegistry {
 
   const SessionDefaults defaults_;
   const int max_sessions_;
+  const int max_per_owner_;
   const absl::Duration ttl_;
   mutable absl::Mutex mu_;
   std::map<std::string, std::shared_ptr<Session>> sessions_

@@ -35,6 +35,8 @@ TEST(OptionsTest, ShippedExampleConfigHoldsTheBuiltInDefaults) {
   EXPECT_EQ(from_file.abandon_timeout, defaults.abandon_timeout);
   EXPECT_EQ(from_file.max_sessions, defaults.max_sessions);
   EXPECT_EQ(from_file.session_ttl, defaults.session_ttl);
+  EXPECT_EQ(from_file.max_sessions_per_identity,
+            defaults.max_sessions_per_identity);
   EXPECT_EQ(from_file.max_frame_bytes, defaults.max_frame_bytes);
   EXPECT_EQ(from_file.max_image_width, defaults.max_image_width);
   EXPECT_EQ(from_file.max_image_height, defaults.max_image_height);

@@ -71,9 +71,12 @@ class SecurityTest : public ::testing::TestWithParam<Transport> {
     for (const auto& [identity, token] : Tokens()) {
       std::ofstream(TokenFile(identity)) << token << "\n";
     }
-    std::vector<std::string> args = {"--tls_cert=" + dir_ + "/server.pem",
-                                     "--tls_key=" + dir_ + "/server.key",
-                                     "--access_file=" + access};
+    std::ofstream(dir_ + "/diverlinkd.textproto")
+        << "max_sessions_per_identity: 3\n";
+    std::vector<std::string> args = {
+        "--config=" + dir_ + "/diverlinkd.textproto",
+        "--tls_cert=" + dir_ + "/server.pem",
+        "--tls_key=" + dir_ + "/server.key", "--access_file=" + access};
     if (GetParam() == Transport::kMutualTls)
       args.push_back("--tls_client_ca=" + dir_ + "/ca.pem");
     auto server = testing::ServerProcess::Start(args);
@@ -381,6 +384,34 @@ TEST_P(SecurityTest,
     } else {
       EXPECT_EQ(code, grpc::StatusCode::UNAVAILABLE);
     }
+  }
+}
+
+TEST_P(SecurityTest, OneIdentityCannotTakeEverySessionSlot) {
+  auto greedy = As("pilot-any");
+  std::vector<std::unique_ptr<client::SessionStream>> held;
+  for (int i = 0; i < 3; ++i) {
+    auto s = client::SessionStream::Open(
+        *greedy, OpenFor(absl::StrCat("g", i), "aqua-9"), absl::Seconds(10));
+    ASSERT_TRUE(s.ok()) << s.status();
+    held.push_back(*std::move(s));
+  }
+  auto fourth = client::SessionStream::Open(*greedy, OpenFor("g3", "aqua-9"),
+                                            absl::Seconds(10));
+  EXPECT_EQ(fourth.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_THAT(std::string(fourth.status().message()),
+              HasSubstr("max_sessions_per_identity 3"));
+  // Another identity still gets a session, and the greedy one's streams go
+  // on.
+  auto other = client::SessionStream::Open(
+      *As("pilot-1"), OpenFor("s1", "aqua-1"), absl::Seconds(10));
+  EXPECT_TRUE(other.ok()) << other.status();
+  v1::Frame frame;
+  frame.set_sequence(1);
+  for (auto& s : held) {
+    auto r = s->Send(frame);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_EQ(r->status().code(), 0);
   }
 }
 
