@@ -13,6 +13,8 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 option(DIVERLINK_BUILD_TESTS "Build the tests" ON)
 option(DIVERLINK_BUILD_BENCHMARKS "Build the benchmarks" ON)
 option(DIVERLINK_WERROR "Treat warnings as errors" OFF)
+# libFuzzer targets (tests/fuzz/); needs clang and the `fuzz` preset's flags.
+option(DIVERLINK_FUZZ "Build the libFuzzer targets" OFF)
 
 find_package(Threads REQUIRED)
 find_package(Protobuf REQUIRED)
@@ -50,6 +52,9 @@ add_subdirectory(eval)
 
 if(DIVERLINK_BUILD_TESTS)
   add_subdirectory(tests)
+endif()
+if(DIVERLINK_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
 if(DIVERLINK_BUILD_BENCHMARKS)
   find_package(benchmark CONFIG REQUIRED)

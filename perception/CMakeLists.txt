@@ -24,6 +24,10 @@ set(HAND_CONTOURS_FILE ${PROJECT_SOURCE_DIR}/models/hand-contours/bank.yml)
 file(READ ${HAND_CONTOURS_FILE} HAND_CONTOURS_YAML)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${HAND_CONTOURS_FILE})
 configure_file(builtin_contour_bank.cc.in ${CMAKE_CURRENT_BINARY_DIR}/builtin_contour_bank.cc @ONLY)
+# The bank is one long literal; compilers take far longer ones than the
+# 64 KiB the standard promises, which -Wpedantic (clang) warns of.
+set_source_files_properties(${CMAKE_CURRENT_BINARY_DIR}/builtin_contour_bank.cc
+                            PROPERTIES COMPILE_OPTIONS -Wno-overlength-strings)
 
 add_library(diverlink_perception STATIC
   image_decoder.cc mdpm.cc mdpm_detector.cc box_tracker.cc detector_outputs.cc onnx_detector.cc onnx_network.cc onnx_classifier.cc
