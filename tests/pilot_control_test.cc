@@ -259,6 +259,23 @@ TEST(ControllerTest, HoversUntilTheFirstResultAndWhenResultsStop) {
   EXPECT_TRUE((*c)->watchdog_tripped());
 }
 
+TEST(ControllerTest, ADroppedLinkHoversAtOnceWithoutWaitingForTheWatchdog) {
+  auto c = Controller::Create(TestConfig(), nullptr);
+  ASSERT_TRUE(c.ok()) << c.status();
+  for (int i = 0; i < 40; ++i) {
+    (*c)->OnResult(DiverAt(0.8, 0.95, i * 0.05), At(i * 0.05));
+    (*c)->Tick(At(i * 0.05));
+  }
+  EXPECT_GT((*c)->Tick(At(2.0)).yaw, 0.5);
+  (*c)->OnLinkDropped();
+  // 50 ms after the last result, well inside the watchdog's 1 s.
+  EXPECT_TRUE((*c)->Tick(At(2.0 + 0.05)).IsHover());
+  EXPECT_TRUE((*c)->watchdog_tripped());
+  // The link back and a result in: following again.
+  (*c)->OnResult(DiverAt(0.8, 0.95, 2.1), At(2.1));
+  EXPECT_FALSE((*c)->Tick(At(2.1)).IsHover());
+}
+
 TEST(ControllerTest, CommandsChangeNoFasterThanTheSlewLimit) {
   auto c = Controller::Create(TestConfig(), nullptr);
   ASSERT_TRUE(c.ok()) << c.status();

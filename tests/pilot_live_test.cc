@@ -154,6 +154,100 @@ TEST(PilotLiveTest, ADryRunOnFootageStreamsEveryFrameAndSaysWhatItSaw) {
   EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
 }
 
+// The server dies (SIGKILL) under a following robot and comes back on the
+// same port: the robot is sent to hover while the server is gone, the pilot
+// reconnects by itself, and carries on with a fresh session (a restarted
+// server remembers no session: docs/reliability.md).
+TEST(PilotLiveTest, AKilledServerMeansHoverThenTheRobotReconnectsByItself) {
+  const std::string frames = RenderedFolder(100);  // 10 s of camera.
+  ASSERT_FALSE(frames.empty());
+  const int sock = socket(AF_INET, SOCK_DGRAM, 0);
+  ASSERT_GE(sock, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(bind(sock, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)), 0);
+  socklen_t len = sizeof(addr);
+  ASSERT_EQ(getsockname(sock, reinterpret_cast<sockaddr*>(&addr), &len), 0);
+  timeval wait{0, 100000};
+  setsockopt(sock, SOL_SOCKET, SO_RCVTIMEO, &wait, sizeof(wait));
+
+  auto server = testing::ServerProcess::Start({});
+  ASSERT_TRUE(server.ok()) << server.status();
+  const std::string address = (*server)->address();
+  const std::string log = testing::MakeTempDir() + "/pilot.jsonl";
+  std::atomic<bool> done{false};
+  testing::ExitResult exit{};
+  std::thread pilot([&] {
+    exit = testing::RunToExit(
+        kPilot,
+        {"--server=" + address, "--camera=dir:" + frames,
+         absl::StrCat("--link=udp:127.0.0.1:", ntohs(addr.sin_port)),
+         "--session_id=fault-test", "--log=" + log, "--quiet"},
+        absl::Seconds(90));
+    done = true;
+  });
+  std::vector<std::string> datagrams;
+  auto receive = [&] {
+    char buffer[512];
+    const ssize_t n = recv(sock, buffer, sizeof(buffer), 0);
+    if (n > 0) datagrams.emplace_back(buffer, static_cast<size_t>(n));
+  };
+  auto moving = [](const std::string& d) {
+    for (const char* control : {"pitch", "yaw", "heave", "speed"}) {
+      if (Field(d, control) != 0.0) return true;
+    }
+    return false;
+  };
+  // Following: wait for a command that moves the robot.
+  while (!done.load() && (datagrams.empty() || !moving(datagrams.back()))) {
+    receive();
+  }
+  ASSERT_FALSE(done.load()) << "the robot never moved: " << exit.log;
+  const size_t at_kill = datagrams.size();
+  (*server)->Kill();
+  const absl::Time killed = absl::Now();
+  // Two seconds without a server.
+  while (absl::Now() - killed < absl::Seconds(2)) receive();
+  const size_t at_restart = datagrams.size();
+  auto restarted = testing::ServerProcess::Start({"--listen=" + address});
+  ASSERT_TRUE(restarted.ok()) << restarted.status();
+  while (!done.load()) receive();
+  pilot.join();
+  for (int i = 0; i < 20; ++i) receive();
+  close(sock);
+  ASSERT_EQ(exit.exit_code, 0) << exit.log;
+
+  // While the server was gone the robot was brought to hover and kept
+  // there (the commands kept coming, at the control rate).
+  ASSERT_GT(at_restart, at_kill + 10);
+  EXPECT_FALSE(moving(datagrams[at_restart - 1])) << datagrams[at_restart - 1];
+  size_t first_hover = at_kill;
+  while (first_hover < at_restart && moving(datagrams[first_hover]))
+    ++first_hover;
+  ASSERT_LT(first_hover, at_restart);
+  for (size_t i = first_hover; i < at_restart; ++i)
+    EXPECT_FALSE(moving(datagrams[i])) << i << ": " << datagrams[i];
+  std::printf("hover %.0f ms after the kill (command %zu of %zu)\n",
+              1000 * (Field(datagrams[first_hover], "timestamp") -
+                      absl::ToUnixMicros(killed) / 1e6),
+              first_hover - at_kill, at_restart - at_kill);
+  // Reconnected by itself, to a server that starts the session afresh.
+  std::ifstream in(log);
+  const std::string text((std::istreambuf_iterator<char>(in)),
+                         std::istreambuf_iterator<char>());
+  EXPECT_THAT(text, HasSubstr("\"event\":\"link_dropped\""));
+  size_t opened = 0;
+  for (size_t at = 0; (at = text.find("\"event\":\"session_opened\"", at)) !=
+                      std::string::npos;
+       ++at) {
+    ++opened;
+  }
+  EXPECT_EQ(opened, 2u) << text;
+  EXPECT_THAT(text, HasSubstr("\"resumed\":false"));
+  EXPECT_EQ((*restarted)->Stop(), 0) << (*restarted)->Log();
+}
+
 TEST(PilotLiveTest, BadSettingsStopItBeforeAnythingMovesNamingTheProblem) {
   const std::string dir = testing::MakeTempDir();
   std::ofstream(dir + "/pilot.textproto") << "servo { yaw { kp: -1 } }\n";

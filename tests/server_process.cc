@@ -113,6 +113,12 @@ void ServerProcess::Terminate() {
   if (pid_ > 0) kill(pid_, SIGTERM);
 }
 
+void ServerProcess::Kill() {
+  if (pid_ <= 0) return;
+  kill(pid_, SIGKILL);
+  Wait(absl::Seconds(10));
+}
+
 int ServerProcess::Wait(absl::Duration timeout) {
   if (pid_ <= 0) return -1;
   const int code = WaitForExit(pid_, timeout);

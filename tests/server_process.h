@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 //
-// Runs the real diverlinkd binary for integration tests: on a free loopback
-// port, with its stderr captured, stopped with SIGTERM (or killed).
+// Runs the real diverlinkd binary for integration tests and the bench's
+// load and soak runs: on a free loopback port, with its stderr captured,
+// stopped with SIGTERM (or killed).
 
 #ifndef DIVERLINK_TESTS_SERVER_PROCESS_H_
 #define DIVERLINK_TESTS_SERVER_PROCESS_H_
@@ -42,11 +43,16 @@ class ServerProcess {
   int Stop(absl::Duration timeout = absl::Seconds(15));
   // Sends SIGTERM and returns at once.
   void Terminate();
+  // SIGKILL, as a crash or the kernel's OOM killer would; waits for it.
+  void Kill();
   // Waits for exit; the exit code, or -1 after `timeout` (then killed).
   int Wait(absl::Duration timeout);
 
   // What the server wrote to stderr so far.
   std::string Log() const;
+
+  // The process id; -1 once it has exited.
+  pid_t pid() const { return pid_; }
 
  private:
   ServerProcess() = default;

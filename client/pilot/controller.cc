@@ -102,6 +102,8 @@ absl::StatusOr<std::unique_ptr<Controller>> Controller::Create(
   return c;
 }
 
+void Controller::OnLinkDropped() { last_result_.reset(); }
+
 void Controller::OnResult(const v1::FrameResult& result, absl::Time now) {
   last_result_ = now;
   if (result.status().code() != 0) return;

@@ -44,6 +44,10 @@ class Controller {
   // new session numbers them afresh.
   void OnSessionOpened(bool resumed);
 
+  // The link to the server dropped: no result will come until it is back,
+  // so the next tick hovers at once instead of after the watchdog's wait.
+  void OnLinkDropped();
+
   // One control tick: the command to send at `now` (times increase).
   AquaCommand Tick(absl::Time now);
 

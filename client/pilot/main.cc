@@ -136,17 +136,27 @@ absl::Status Run() {
   auto channel =
       client::OpenChannel(client::WithConnectionFlags(std::move(connection)));
   if (!channel.ok()) return channel.status();
+  // Guards the controller: the control thread ticks it while the capture
+  // thread feeds it results and these callbacks tell it of the link.
+  absl::Mutex brain_mu;
   SessionLink session(
       *channel, OpenRequest(config), policy,
-      [&events, &brain](const v1::SessionOpened& opened) {
-        brain.OnSessionOpened(opened.resumed());
+      [&events, &brain, &brain_mu](const v1::SessionOpened& opened) {
+        {
+          absl::MutexLock lock(&brain_mu);
+          brain.OnSessionOpened(opened.resumed());
+        }
         events.Event(
             absl::Now(), "session_opened",
             absl::StrCat(
                 "\"session\":", JsonString(opened.session().session_id()),
                 ",\"resumed\":", opened.resumed() ? "true" : "false"));
       },
-      [&events](const absl::Status& why) {
+      [&events, &brain, &brain_mu](const absl::Status& why) {
+        {
+          absl::MutexLock lock(&brain_mu);
+          brain.OnLinkDropped();
+        }
         events.Failure(absl::Now(), "link_dropped", why);
       });
 
@@ -181,8 +191,8 @@ absl::Status Run() {
   if (!link.ok()) return link.status();
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
-  auto summary =
-      RunLive(config, **frames, session, brain, **link, events, stop_requested);
+  auto summary = RunLive(config, **frames, session, brain, brain_mu, **link,
+                         events, stop_requested);
   if (!summary.ok()) return summary.status();
   std::printf("%s\n", LiveSummaryText(*summary).c_str());
   return absl::OkStatus();

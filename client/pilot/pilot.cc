@@ -157,10 +157,9 @@ bool Snapshotter::Offer(const Activity& activity, double interval_s,
 
 absl::StatusOr<LiveSummary> RunLive(const PilotConfig& config,
                                     FrameSource& source, SessionLink& session,
-                                    Controller& controller, AquaLink& link,
-                                    PilotLog& log,
+                                    Controller& controller, absl::Mutex& mu,
+                                    AquaLink& link, PilotLog& log,
                                     const std::atomic<bool>& stop) {
-  absl::Mutex mu;  // Guards the controller between the two threads.
   std::atomic<bool> done{false};
   const absl::Duration period = absl::Seconds(1.0 / config.control_rate_hz());
 

@@ -101,10 +101,13 @@ struct LiveSummary {
 // Runs the pilot on live frames until `source` ends (OUT_OF_RANGE) or
 // `stop` is set: this thread captures and streams, a second one ticks the
 // controller at the control rate and sends each command on `link`.
-// Returns the source's error when it fails for good.
+// `controller_mu` guards `controller` between the two (the session link's
+// callbacks must take it too). Returns the source's error when it fails
+// for good.
 absl::StatusOr<LiveSummary> RunLive(const PilotConfig& config,
                                     FrameSource& source, SessionLink& session,
-                                    Controller& controller, AquaLink& link,
+                                    Controller& controller,
+                                    absl::Mutex& controller_mu, AquaLink& link,
                                     PilotLog& log,
                                     const std::atomic<bool>& stop);
 
