@@ -127,6 +127,19 @@ class GrammarBuilder {
         return ErrorIn(tree, Field(def, "value"), -1,
                        "token value must be between 0 and 999", here);
       }
+      // Text format takes a number for an enum, and proto3 keeps numbers
+      // it has no name for.
+      for (const auto& [field, gesture] :
+           {std::pair{"left", def.left()}, std::pair{"right", def.right()}}) {
+        if (!HandGesture_IsValid(gesture)) {
+          return ErrorIn(tree, Field(def, field), -1,
+                         absl::StrCat("token \"", def.name(), "\": ", field,
+                                      " gesture ", gesture,
+                                      " is not one of ZERO-FIVE, LEFT, "
+                                      "RIGHT, PIC, OK"),
+                         here);
+        }
+      }
       const int slot = def.left() * kGestureCount + def.right();
       if (g.pair_to_token_[slot] != Grammar::kNone) {
         const Grammar::Token& other = g.tokens_[g.pair_to_token_[slot]];

@@ -102,6 +102,12 @@ INSTANTIATE_TEST_SUITE_P(
         BadGrammar{"unknown gesture",
                    "name: \"g\"\ntoken { name: \"A\" left: FIST right: OK }\n",
                    "g.textproto:2:30:", "FIST"},
+        // Found by fuzz_grammar: an enum given as a number out of range
+        // indexed past the pair table.
+        BadGrammar{"gesture number out of range",
+                   "name: \"g\"\nstart: \"S\"\ntoken { name: \"A\" left: 16 "
+                   "right: OK }\nstate { name: \"S\" }\n",
+                   "g.textproto:3:", "left gesture 16 is not one of"},
         BadGrammar{"duplicate pair",
                    "name: \"g\"\nstart: \"S\"\ntoken { name: \"A\" left: OK "
                    "right: OK }\n"

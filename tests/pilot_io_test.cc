@@ -97,6 +97,27 @@ TEST(FrameSourceTest, AFolderPlaysInTheOrderOfTheNumbersInTheNames) {
   EXPECT_EQ(second->time - first->time, absl::Milliseconds(100));
 }
 
+// A pilot held up (a slow link) is handed the frame due now, as from a live
+// camera, not a backlog of stale ones.
+TEST(FrameSourceTest, AFolderSkipsWhatIsAlreadyPastWhenThePilotIsBehind) {
+  const std::string dir = testing::MakeTempDir();
+  for (int i = 0; i < 30; ++i) {
+    ASSERT_TRUE(cv::imwrite(absl::StrCat(dir, "/", i, ".png"),
+                            cv::Mat(8, 8, CV_8UC3, cv::Scalar(i))));
+  }
+  const absl::Time opened = absl::Now();
+  auto source = OpenFrameSource("dir:" + dir, 100);
+  ASSERT_TRUE(source.ok()) << source.status();
+  absl::SleepFor(absl::Milliseconds(120));  // Twelve frames' worth.
+  auto late = (*source)->Next();
+  ASSERT_TRUE(late.ok()) << late.status();
+  EXPECT_GE((*source)->skipped(), 10);
+  EXPECT_GE(late->time - opened, absl::Milliseconds(100));
+  int rest = 0;
+  while ((*source)->Next().ok()) ++rest;
+  EXPECT_EQ(rest + 1 + (*source)->skipped(), 30);
+}
+
 TEST(FrameSourceTest, AnUnreadableImageIsSkippedWithItsNameAndTheRestPlays) {
   const std::string dir = testing::MakeTempDir();
   ASSERT_TRUE(cv::imwrite(dir + "/1.png", cv::Mat(8, 8, CV_8UC3)));

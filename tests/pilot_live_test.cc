@@ -148,8 +148,8 @@ TEST(PilotLiveTest, ADryRunOnFootageStreamsEveryFrameAndSaysWhatItSaw) {
        "--link=none", "--session_id=dry-run", "--log=" + log, "--quiet"},
       absl::Seconds(60));
   ASSERT_EQ(exit.exit_code, 0) << exit.log;
-  EXPECT_THAT(exit.log, HasSubstr("12 frames streamed, 12 results, diver "
-                                  "seen in "));
+  EXPECT_THAT(exit.log, HasSubstr("12 frames streamed (0 skipped while "
+                                  "behind), 12 results, diver seen in "));
   EXPECT_THAT(exit.log, HasSubstr("instructions []"));
   EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
 }

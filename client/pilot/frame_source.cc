@@ -40,6 +40,15 @@ class DirectorySource : public FrameSource {
       : files_(std::move(files)), fps_(fps), start_(absl::Now()) {}
 
   absl::StatusOr<CapturedFrame> Next() override {
+    // Behind (the link or server slower than the camera): on to the frame
+    // due now.
+    const auto due_now = static_cast<size_t>(
+        std::max(0.0, absl::ToDoubleSeconds(absl::Now() - start_) * fps_));
+    if (due_now > next_) {
+      const size_t to = std::min(due_now, files_.size());
+      skipped_ += static_cast<int64_t>(to - next_);
+      next_ = to;
+    }
     if (next_ >= files_.size()) {
       return absl::OutOfRangeError("end of the image folder");
     }
@@ -56,11 +65,14 @@ class DirectorySource : public FrameSource {
     return f;
   }
 
+  int64_t skipped() const override { return skipped_; }
+
  private:
   std::vector<std::string> files_;
   double fps_;
   absl::Time start_;
   size_t next_ = 0;
+  int64_t skipped_ = 0;
 };
 
 class CaptureSource : public FrameSource {
@@ -74,6 +86,14 @@ class CaptureSource : public FrameSource {
 
   absl::StatusOr<CapturedFrame> Next() override {
     CapturedFrame f;
+    if (file_) {
+      // Behind: skip what is already past, decoding nothing.
+      const double now_ms = absl::ToDoubleMilliseconds(absl::Now() - start_);
+      while (capture_->get(cv::CAP_PROP_POS_MSEC) + frame_ms_ < now_ms &&
+             capture_->grab()) {
+        ++skipped_;
+      }
+    }
     if (!capture_->read(f.bgr) || f.bgr.empty()) {
       if (file_) return absl::OutOfRangeError("end of " + name_);
       return absl::UnavailableError(name_ + " delivered no frame");
@@ -90,11 +110,18 @@ class CaptureSource : public FrameSource {
     return f;
   }
 
+  int64_t skipped() const override { return skipped_; }
+
  private:
   std::unique_ptr<cv::VideoCapture> capture_;
   std::string name_;
   bool file_;
   absl::Time start_;
+  // One frame's spacing in the file (25 fps when it does not say).
+  double frame_ms_ = 1000.0 / (capture_->get(cv::CAP_PROP_FPS) > 0
+                                   ? capture_->get(cv::CAP_PROP_FPS)
+                                   : 25.0);
+  int64_t skipped_ = 0;
 };
 
 }  // namespace

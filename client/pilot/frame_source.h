@@ -32,7 +32,12 @@ class FrameSource {
   // The next frame. OUT_OF_RANGE at the end of a file or folder;
   // DATA_LOSS for one unreadable image of a folder (the next call goes on
   // with the following one); UNAVAILABLE when a camera stops delivering.
+  // A recording plays in real time as its camera delivered it: a frame
+  // whose successor is already due when asked for is skipped, as a live
+  // camera's driver overwrites what nobody read.
   virtual absl::StatusOr<CapturedFrame> Next() = 0;
+  // Frames of a recording skipped so far because the pilot was behind.
+  virtual int64_t skipped() const { return 0; }
 };
 
 // Opens "device:N", "file:PATH" or "dir:PATH". `fps` times the frames of a

@@ -237,6 +237,7 @@ absl::StatusOr<LiveSummary> RunLive(const PilotConfig& config,
   control.join();
   session.Close().IgnoreError();
   if (!outcome.ok()) return outcome;
+  summary.camera_skipped = source.skipped();
   if (summary.results > 0) {
     summary.mean_server_ms =
         absl::ToDoubleMilliseconds(server_time) / summary.results;
@@ -246,10 +247,10 @@ absl::StatusOr<LiveSummary> RunLive(const PilotConfig& config,
 
 std::string LiveSummaryText(const LiveSummary& s) {
   return absl::StrFormat(
-      "%d frames streamed, %d results, diver seen in %d; server %.1f "
-      "ms/frame; instructions [%s]",
-      s.frames, s.results, s.with_diver, s.mean_server_ms,
-      absl::StrJoin(s.instructions, ", "));
+      "%d frames streamed (%lld skipped while behind), %d results, diver "
+      "seen in %d; server %.1f ms/frame; instructions [%s]",
+      s.frames, static_cast<long long>(s.camera_skipped), s.results,
+      s.with_diver, s.mean_server_ms, absl::StrJoin(s.instructions, ", "));
 }
 
 }  // namespace diverlink::pilot

@@ -91,10 +91,11 @@ class Snapshotter {
 
 // What a live run did, for its closing line.
 struct LiveSummary {
-  int frames = 0;                         // Frames streamed.
-  int results = 0;                        // Results that came back.
-  int with_diver = 0;                     // Results with a diver box.
-  double mean_server_ms = 0;              // The server's mean timings.total.
+  int frames = 0;              // Frames streamed.
+  int results = 0;             // Results that came back.
+  int with_diver = 0;          // Results with a diver box.
+  int64_t camera_skipped = 0;  // Recording frames skipped while behind.
+  double mean_server_ms = 0;   // The server's mean timings.total.
   std::vector<std::string> instructions;  // Decoded, in order.
 };
 
