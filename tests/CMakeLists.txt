@@ -102,12 +102,17 @@ diverlink_test(sim_aqua_test sim_aqua_test.cc diverlink_sim)
 diverlink_test(pilot_session_link_test pilot_session_link_test.cc diverlink_pilot diverlink_test_support)
 add_dependencies(pilot_session_link_test diverlinkd)
 diverlink_test(pilot_live_test pilot_live_test.cc diverlink_sim diverlink_test_support absl::strings)
-add_dependencies(pilot_live_test diverlinkd diverlink-pilot)
+add_dependencies(pilot_live_test diverlinkd diverlink-pilot diverlink-impair)
 diverlink_test(pilot_closed_loop_test pilot_closed_loop_test.cc diverlink_pilot diverlink_test_support
   TIMEOUT 600)
 add_dependencies(pilot_closed_loop_test diverlinkd)
 
 diverlink_test(frame_queue_test frame_queue_test.cc diverlink_server)
+
+# diverlink-impair: latency, jitter, a bandwidth cap and cuts, in user space.
+add_executable(diverlink-impair tools/impair_proxy.cc)
+target_link_libraries(diverlink-impair PRIVATE absl::flags absl::flags_parse absl::strings
+                      absl::synchronization absl::time Threads::Threads diverlink_warnings)
 
 # Access control: the policy alone, then over TLS and mTLS with a throwaway CA.
 diverlink_test(access_test access_test.cc diverlink_access diverlink_test_support protobuf::libprotobuf)

@@ -14,6 +14,7 @@
 
 #include <atomic>
 #include <fstream>
+#include <iterator>
 #include <string>
 #include <thread>
 #include <vector>
@@ -31,6 +32,7 @@ namespace diverlink {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 const std::string kPilot =
     std::string(DIVERLINK_BINARY_DIR) + "/client/pilot/diverlink-pilot";
@@ -65,70 +67,123 @@ std::string RenderedFolder(int count) {
   return frames;
 }
 
+// Whether a command moves the robot (roll is the autopilot's).
+bool Moving(const std::string& command) {
+  for (const char* control : {"pitch", "yaw", "heave", "speed"}) {
+    if (Field(command, control) != 0.0) return true;
+  }
+  return false;
+}
+
+// How often `needle` occurs in `text`.
+int Count(const std::string& text, const std::string& needle) {
+  int n = 0;
+  for (size_t at = 0; (at = text.find(needle, at)) != std::string::npos; ++at)
+    ++n;
+  return n;
+}
+
+std::string ReadAll(const std::string& path) {
+  std::ifstream in(path);
+  return std::string((std::istreambuf_iterator<char>(in)),
+                     std::istreambuf_iterator<char>());
+}
+
+// The robot's end of the UDP link: every command the pilot sent, in order.
+class UdpRobot {
+ public:
+  UdpRobot() : sock_(socket(AF_INET, SOCK_DGRAM, 0)) {
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    socklen_t len = sizeof(addr);
+    ok_ = sock_ >= 0 &&
+          bind(sock_, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0 &&
+          getsockname(sock_, reinterpret_cast<sockaddr*>(&addr), &len) == 0;
+    port_ = ntohs(addr.sin_port);
+    timeval wait{0, 100000};
+    setsockopt(sock_, SOL_SOCKET, SO_RCVTIMEO, &wait, sizeof(wait));
+  }
+  ~UdpRobot() { close(sock_); }
+
+  bool ok() const { return ok_; }
+  std::string LinkFlag() const {
+    return absl::StrCat("--link=udp:127.0.0.1:", port_);
+  }
+  // Waits up to 100 ms for one command; false when none came.
+  bool Receive() {
+    char buffer[512];
+    const ssize_t n = recv(sock_, buffer, sizeof(buffer), 0);
+    if (n > 0) commands.emplace_back(buffer, static_cast<size_t>(n));
+    return n > 0;
+  }
+
+  std::vector<std::string> commands;
+
+ private:
+  const int sock_;
+  bool ok_ = false;
+  int port_ = 0;
+};
+
+// diverlink-pilot with `args`, on a thread of its own until it exits.
+class PilotRun {
+ public:
+  explicit PilotRun(std::vector<std::string> args)
+      : thread_([this, args] {
+          exit_ = testing::RunToExit(kPilot, args, absl::Seconds(120));
+          done_ = true;
+        }) {}
+  ~PilotRun() { Join(); }
+  bool done() const { return done_.load(); }
+  const testing::ExitResult& Join() {
+    if (thread_.joinable()) thread_.join();
+    return exit_;
+  }
+
+ private:
+  std::atomic<bool> done_{false};
+  testing::ExitResult exit_{};
+  std::thread thread_;
+};
+
 TEST(PilotLiveTest, PlaysAFolderAndCommandsAtTheControlRate) {
   // 2.5 s of camera.
   const std::string frames = RenderedFolder(25);
   ASSERT_FALSE(frames.empty());
-
-  const int sock = socket(AF_INET, SOCK_DGRAM, 0);
-  ASSERT_GE(sock, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ASSERT_EQ(bind(sock, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)), 0);
-  socklen_t len = sizeof(addr);
-  ASSERT_EQ(getsockname(sock, reinterpret_cast<sockaddr*>(&addr), &len), 0);
-  timeval wait{0, 200000};
-  setsockopt(sock, SOL_SOCKET, SO_RCVTIMEO, &wait, sizeof(wait));
-
+  UdpRobot robot;
+  ASSERT_TRUE(robot.ok());
   auto server = testing::ServerProcess::Start({});
   ASSERT_TRUE(server.ok()) << server.status();
   const std::string log = testing::MakeTempDir() + "/pilot.jsonl";
-  std::atomic<bool> done{false};
-  testing::ExitResult exit{};
-  std::thread pilot([&] {
-    exit = testing::RunToExit(
-        kPilot,
-        {"--server=" + (*server)->address(), "--camera=dir:" + frames,
-         absl::StrCat("--link=udp:127.0.0.1:", ntohs(addr.sin_port)),
-         "--session_id=live-test", "--log=" + log, "--quiet"},
-        absl::Seconds(60));
-    done = true;
-  });
-  std::vector<std::string> datagrams;
-  char buffer[512];
-  while (!done.load()) {
-    const ssize_t n = recv(sock, buffer, sizeof(buffer), 0);
-    if (n > 0) datagrams.emplace_back(buffer, static_cast<size_t>(n));
+  PilotRun pilot({"--server=" + (*server)->address(), "--camera=dir:" + frames,
+                  robot.LinkFlag(), "--session_id=live-test", "--log=" + log,
+                  "--quiet"});
+  while (!pilot.done()) robot.Receive();
+  const testing::ExitResult& exit = pilot.Join();
+  while (robot.Receive()) {  // The last commands may still be queued.
   }
-  pilot.join();
-  // The last datagrams may still be queued.
-  for (ssize_t n; (n = recv(sock, buffer, sizeof(buffer), 0)) > 0;) {
-    datagrams.emplace_back(buffer, static_cast<size_t>(n));
-  }
-  close(sock);
   ASSERT_EQ(exit.exit_code, 0) << exit.log;
 
   // Commands while the frames played, then the closing hover, in sequence
   // from 1 and in time order. (How many per second is wall-clock timing,
   // which no test asserts; the closed-loop test checks the 20 Hz ticks in
   // sim time.)
-  ASSERT_GE(datagrams.size(), 2u) << exit.log;
-  for (size_t i = 0; i < datagrams.size(); ++i) {
-    EXPECT_EQ(Field(datagrams[i], "sequence"), static_cast<double>(i + 1))
-        << datagrams[i];
+  const std::vector<std::string>& commands = robot.commands;
+  ASSERT_GE(commands.size(), 2u) << exit.log;
+  for (size_t i = 0; i < commands.size(); ++i) {
+    EXPECT_EQ(Field(commands[i], "sequence"), static_cast<double>(i + 1))
+        << commands[i];
     if (i > 0) {
-      EXPECT_GE(Field(datagrams[i], "timestamp"),
-                Field(datagrams[i - 1], "timestamp"));
+      EXPECT_GE(Field(commands[i], "timestamp"),
+                Field(commands[i - 1], "timestamp"));
     }
   }
   // Left hovering.
   for (const char* control : {"roll", "pitch", "yaw", "heave", "speed"}) {
-    EXPECT_EQ(Field(datagrams.back(), control), 0.0) << datagrams.back();
+    EXPECT_EQ(Field(commands.back(), control), 0.0) << commands.back();
   }
-  std::ifstream in(log);
-  const std::string text((std::istreambuf_iterator<char>(in)),
-                         std::istreambuf_iterator<char>());
+  const std::string text = ReadAll(log);
   EXPECT_THAT(text, HasSubstr("\"event\":\"session_opened\""));
   EXPECT_THAT(text, HasSubstr("\"task\":\"FOLLOW\""));
   EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
@@ -161,91 +216,100 @@ TEST(PilotLiveTest, ADryRunOnFootageStreamsEveryFrameAndSaysWhatItSaw) {
 TEST(PilotLiveTest, AKilledServerMeansHoverThenTheRobotReconnectsByItself) {
   const std::string frames = RenderedFolder(100);  // 10 s of camera.
   ASSERT_FALSE(frames.empty());
-  const int sock = socket(AF_INET, SOCK_DGRAM, 0);
-  ASSERT_GE(sock, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ASSERT_EQ(bind(sock, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)), 0);
-  socklen_t len = sizeof(addr);
-  ASSERT_EQ(getsockname(sock, reinterpret_cast<sockaddr*>(&addr), &len), 0);
-  timeval wait{0, 100000};
-  setsockopt(sock, SOL_SOCKET, SO_RCVTIMEO, &wait, sizeof(wait));
-
+  UdpRobot robot;
+  ASSERT_TRUE(robot.ok());
   auto server = testing::ServerProcess::Start({});
   ASSERT_TRUE(server.ok()) << server.status();
   const std::string address = (*server)->address();
   const std::string log = testing::MakeTempDir() + "/pilot.jsonl";
-  std::atomic<bool> done{false};
-  testing::ExitResult exit{};
-  std::thread pilot([&] {
-    exit = testing::RunToExit(
-        kPilot,
-        {"--server=" + address, "--camera=dir:" + frames,
-         absl::StrCat("--link=udp:127.0.0.1:", ntohs(addr.sin_port)),
-         "--session_id=fault-test", "--log=" + log, "--quiet"},
-        absl::Seconds(90));
-    done = true;
-  });
-  std::vector<std::string> datagrams;
-  auto receive = [&] {
-    char buffer[512];
-    const ssize_t n = recv(sock, buffer, sizeof(buffer), 0);
-    if (n > 0) datagrams.emplace_back(buffer, static_cast<size_t>(n));
-  };
-  auto moving = [](const std::string& d) {
-    for (const char* control : {"pitch", "yaw", "heave", "speed"}) {
-      if (Field(d, control) != 0.0) return true;
-    }
-    return false;
-  };
+  PilotRun pilot({"--server=" + address, "--camera=dir:" + frames,
+                  robot.LinkFlag(), "--session_id=fault-test", "--log=" + log,
+                  "--quiet"});
+  const std::vector<std::string>& commands = robot.commands;
   // Following: wait for a command that moves the robot.
-  while (!done.load() && (datagrams.empty() || !moving(datagrams.back()))) {
-    receive();
+  while (!pilot.done() && (commands.empty() || !Moving(commands.back()))) {
+    robot.Receive();
   }
-  ASSERT_FALSE(done.load()) << "the robot never moved: " << exit.log;
-  const size_t at_kill = datagrams.size();
+  ASSERT_FALSE(pilot.done()) << "the robot never moved: " << pilot.Join().log;
+  const size_t at_kill = commands.size();
   (*server)->Kill();
   const absl::Time killed = absl::Now();
   // Two seconds without a server.
-  while (absl::Now() - killed < absl::Seconds(2)) receive();
-  const size_t at_restart = datagrams.size();
+  while (absl::Now() - killed < absl::Seconds(2)) robot.Receive();
+  const size_t at_restart = commands.size();
   auto restarted = testing::ServerProcess::Start({"--listen=" + address});
   ASSERT_TRUE(restarted.ok()) << restarted.status();
-  while (!done.load()) receive();
-  pilot.join();
-  for (int i = 0; i < 20; ++i) receive();
-  close(sock);
+  while (!pilot.done()) robot.Receive();
+  const testing::ExitResult& exit = pilot.Join();
   ASSERT_EQ(exit.exit_code, 0) << exit.log;
 
   // While the server was gone the robot was brought to hover and kept
   // there (the commands kept coming, at the control rate).
   ASSERT_GT(at_restart, at_kill + 10);
-  EXPECT_FALSE(moving(datagrams[at_restart - 1])) << datagrams[at_restart - 1];
   size_t first_hover = at_kill;
-  while (first_hover < at_restart && moving(datagrams[first_hover]))
+  while (first_hover < at_restart && Moving(commands[first_hover]))
     ++first_hover;
   ASSERT_LT(first_hover, at_restart);
   for (size_t i = first_hover; i < at_restart; ++i)
-    EXPECT_FALSE(moving(datagrams[i])) << i << ": " << datagrams[i];
+    EXPECT_FALSE(Moving(commands[i])) << i << ": " << commands[i];
   std::printf("hover %.0f ms after the kill (command %zu of %zu)\n",
-              1000 * (Field(datagrams[first_hover], "timestamp") -
+              1000 * (Field(commands[first_hover], "timestamp") -
                       absl::ToUnixMicros(killed) / 1e6),
               first_hover - at_kill, at_restart - at_kill);
   // Reconnected by itself, to a server that starts the session afresh.
-  std::ifstream in(log);
-  const std::string text((std::istreambuf_iterator<char>(in)),
-                         std::istreambuf_iterator<char>());
+  const std::string text = ReadAll(log);
   EXPECT_THAT(text, HasSubstr("\"event\":\"link_dropped\""));
-  size_t opened = 0;
-  for (size_t at = 0; (at = text.find("\"event\":\"session_opened\"", at)) !=
-                      std::string::npos;
-       ++at) {
-    ++opened;
-  }
-  EXPECT_EQ(opened, 2u) << text;
+  EXPECT_EQ(Count(text, "\"event\":\"session_opened\""), 2) << text;
   EXPECT_THAT(text, HasSubstr("\"resumed\":false"));
   EXPECT_EQ((*restarted)->Stop(), 0) << (*restarted)->Log();
+}
+
+// The bad link between pilot and server, made by diverlink-impair:
+// 100 +- 30 ms each way, 2 Mbit/s, and every connection cut every 8 s
+// (tools/impair_proxy.cc; scripts/impaired-link.sh runs the 30 s version).
+// The stream keeps working across the cuts by resuming its session, the
+// camera's frames are skipped rather than queued when the link is slower
+// than the camera, and the robot hovers while the link is down.
+TEST(PilotLiveTest, ABadLinkWithCutsKeepsStreamingAndHoversWhileDown) {
+  const std::string frames = RenderedFolder(200);  // 20 s of camera.
+  ASSERT_FALSE(frames.empty());
+  UdpRobot robot;
+  ASSERT_TRUE(robot.ok());
+  auto server = testing::ServerProcess::Start({});
+  ASSERT_TRUE(server.ok()) << server.status();
+  auto proxy = testing::ServerProcess::StartProgram(
+      std::string(DIVERLINK_BINARY_DIR) + "/tests/diverlink-impair",
+      {"--target=" + (*server)->address(), "--latency_ms=100", "--jitter_ms=30",
+       "--rate_kbit=2000", "--cut_every_s=8"});
+  ASSERT_TRUE(proxy.ok()) << proxy.status();
+  const std::string log = testing::MakeTempDir() + "/pilot.jsonl";
+  PilotRun pilot({"--server=" + (*proxy)->address(), "--camera=dir:" + frames,
+                  robot.LinkFlag(), "--session_id=bad-link", "--log=" + log});
+  while (!pilot.done()) robot.Receive();
+  const testing::ExitResult& exit = pilot.Join();
+  ASSERT_EQ(exit.exit_code, 0) << exit.log;
+  const size_t summary =
+      exit.log.rfind("\n", exit.log.rfind("frames streamed"));
+  ASSERT_NE(summary, std::string::npos) << exit.log;
+  std::printf("%s", exit.log.substr(summary + 1).c_str());
+
+  const std::string text = ReadAll(log);
+  const int drops = Count(text, "\"event\":\"link_dropped\"");
+  EXPECT_GE(drops, 2) << text;
+  // Each cut is followed by a resume of the same session, its decoder kept.
+  EXPECT_EQ(Count(text, "\"resumed\":true"), drops) << text;
+  // Frames that came while the link was busy were skipped, not queued.
+  EXPECT_THAT(exit.log, Not(HasSubstr("(0 skipped while behind)")));
+  // Hover while the link was down, and following again after.
+  const std::vector<std::string>& commands = robot.commands;
+  int moving_then_hover = 0;
+  for (size_t i = 1; i < commands.size(); ++i)
+    moving_then_hover += Moving(commands[i - 1]) && !Moving(commands[i]);
+  EXPECT_GE(moving_then_hover, drops) << "hovered less often than the link "
+                                         "dropped";
+  EXPECT_FALSE(Moving(commands.back()));
+  (*proxy)->Kill();
+  EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
 }
 
 TEST(PilotLiveTest, BadSettingsStopItBeforeAnythingMovesNamingTheProblem) {

@@ -75,6 +75,11 @@ std::string MakeTempDir() {
 
 absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Start(
     std::vector<std::string> args) {
+  return StartProgram(DiverlinkdPath(), std::move(args));
+}
+
+absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::StartProgram(
+    const std::string& program, std::vector<std::string> args) {
   const std::string dir = MakeTempDir();
   const std::string port_file = dir + "/port";
   bool has_listen = false;
@@ -85,7 +90,7 @@ absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Start(
 
   std::unique_ptr<ServerProcess> p(new ServerProcess());
   p->log_path_ = dir + "/diverlinkd.log";
-  p->pid_ = Spawn(DiverlinkdPath(), args, p->log_path_);
+  p->pid_ = Spawn(program, args, p->log_path_);
   const absl::Time deadline = absl::Now() + absl::Seconds(20);
   while (absl::Now() < deadline) {
     const std::string port = ReadFile(port_file);
@@ -97,12 +102,12 @@ absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Start(
     if (waitpid(p->pid_, &status, WNOHANG) == p->pid_) {
       p->pid_ = -1;
       return absl::InternalError(
-          absl::StrCat("diverlinkd exited at start: ", p->Log()));
+          absl::StrCat(program, " exited at start: ", p->Log()));
     }
     absl::SleepFor(absl::Milliseconds(10));
   }
   return absl::DeadlineExceededError(
-      absl::StrCat("diverlinkd did not start: ", p->Log()));
+      absl::StrCat(program, " did not start: ", p->Log()));
 }
 
 ServerProcess::~ServerProcess() {

@@ -30,6 +30,10 @@ class ServerProcess {
   // give --listen) and waits until it serves. The error carries its log.
   static absl::StatusOr<std::unique_ptr<ServerProcess>> Start(
       std::vector<std::string> args);
+  // The same for another server-like program that takes --listen and
+  // --port_file as diverlinkd does (the test tools' diverlink-impair).
+  static absl::StatusOr<std::unique_ptr<ServerProcess>> StartProgram(
+      const std::string& program, std::vector<std::string> args);
 
   ServerProcess(const ServerProcess&) = delete;
   ServerProcess& operator=(const ServerProcess&) = delete;
