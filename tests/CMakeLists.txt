@@ -1,10 +1,11 @@
 # SPDX-License-Identifier: Apache-2.0
 # diverlink_test(<name> <source> <libraries>... [REQUIRES_FIXTURE <fixture>]
-#                [TIMEOUT <seconds>]): a GoogleTest binary whose tests CTest
-# lists one by one (and runs after the fixture's setup test, when one is
-# named), each with a timeout (default 120 s).
+#                [TIMEOUT <seconds>] [LABELS <label>...]): a GoogleTest
+# binary whose tests CTest lists one by one (and runs after the fixture's
+# setup test, when one is named), each with a timeout (default 120 s).
+# Label "heavy": long sim runs that the sanitizer suites leave out.
 function(diverlink_test name source)
-  cmake_parse_arguments(ARG "" "REQUIRES_FIXTURE;TIMEOUT" "" ${ARGN})
+  cmake_parse_arguments(ARG "" "REQUIRES_FIXTURE;TIMEOUT" "LABELS" ${ARGN})
   if(NOT ARG_TIMEOUT)
     set(ARG_TIMEOUT 120)
   endif()
@@ -17,7 +18,11 @@ function(diverlink_test name source)
   if(ARG_REQUIRES_FIXTURE)
     set(fixture FIXTURES_REQUIRED ${ARG_REQUIRES_FIXTURE})
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${ARG_TIMEOUT} ${fixture})
+  set(labels)
+  if(ARG_LABELS)
+    set(labels LABELS ${ARG_LABELS})
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${ARG_TIMEOUT} ${fixture} ${labels})
 endfunction()
 
 diverlink_test(grammar_test grammar_test.cc diverlink_fsm)
@@ -104,7 +109,7 @@ add_dependencies(pilot_session_link_test diverlinkd)
 diverlink_test(pilot_live_test pilot_live_test.cc diverlink_sim diverlink_test_support absl::strings)
 add_dependencies(pilot_live_test diverlinkd diverlink-pilot diverlink-impair)
 diverlink_test(pilot_closed_loop_test pilot_closed_loop_test.cc diverlink_pilot diverlink_test_support
-  TIMEOUT 600)
+  TIMEOUT 600 LABELS heavy)
 add_dependencies(pilot_closed_loop_test diverlinkd)
 
 diverlink_test(frame_queue_test frame_queue_test.cc diverlink_server)

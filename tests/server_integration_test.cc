@@ -812,6 +812,41 @@ TEST_F(ServerTest, AFloodOfFramesIsThinnedLatestFrameWinsAndEveryDropIsTold) {
   EXPECT_EQ(session.stats().frames_dropped(), dropped);
 }
 
+// A stream's deadline ends it on the server as on the client; the session
+// then waits for a resume like any dropped robot's, its decoder kept.
+TEST_F(ServerTest, AStreamsDeadlineEndsItAndTheSessionWaitsForAResume) {
+  grpc::ClientContext context;
+  context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(1)));
+  auto stream = stub_->StreamSession(&context);
+  v1::StreamSessionRequest request;
+  request.mutable_open()->set_session_id("deadline");
+  request.mutable_open()->mutable_decoder()->set_hold_frames(2);
+  ASSERT_TRUE(stream->Write(request));
+  v1::StreamSessionResponse response;
+  ASSERT_TRUE(stream->Read(&response));
+  FrameMaker maker;
+  for (int i = 0; i < 3; ++i) {
+    *request.mutable_frame() = maker.Next(&kStop);
+    ASSERT_TRUE(stream->Write(request));
+    ASSERT_TRUE(stream->Read(&response));
+  }
+  // Nothing more is sent; the deadline passes.
+  EXPECT_FALSE(stream->Read(&response));
+  EXPECT_EQ(stream->Finish().error_code(),
+            grpc::StatusCode::DEADLINE_EXCEEDED);
+  v1::Session session;
+  for (int i = 0; i < 100; ++i) {
+    ASSERT_TRUE(GetSession("deadline", &session).ok());
+    if (session.state() == v1::Session::DETACHED) break;
+    absl::SleepFor(absl::Milliseconds(20));
+  }
+  EXPECT_EQ(session.state(), v1::Session::DETACHED);
+  EXPECT_EQ(session.decoder().accepted_tokens_size(), 1);  // STOP, kept.
+  auto resumed = Open("deadline", 2);
+  ASSERT_NE(resumed, nullptr);
+  EXPECT_TRUE(resumed->opened().resumed());
+}
+
 TEST_F(ServerTest, ConsoleRpcsListGetUpdateResetAndClose) {
   auto stream = Open("console", 5);
   ASSERT_NE(stream, nullptr);
