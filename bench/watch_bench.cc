@@ -1,8 +1,11 @@
 // SPDX-License-Identifier: Apache-2.0
 //
 // What a watcher costs the robot's stream: WatchQueue::Push for a result
-// alone, and for one with a preview due (the resize, on the robot's
-// thread), against Pop's JPEG encoding (on the watch's own thread).
+// alone (BM_WatchPush/0), and for one with a preview due (/1: the resize,
+// on the robot's thread), against Pop's JPEG encoding (on the watch's own
+// thread).
+
+#include <optional>
 
 #include "benchmark/benchmark.h"
 #include "common/proto_time.h"
@@ -25,10 +28,13 @@ v1::FrameResult ResultAt(int64_t i) {
   return result;
 }
 
-// Frames a second apart with previews at 2 fps: every push resizes.
-void BM_WatchPushPreviewDue(benchmark::State& state) {
+// Frames a second apart; with previews at 2 fps (Arg 1) every push
+// resizes, without (Arg 0) it only queues the result.
+void BM_WatchPush(benchmark::State& state) {
   const cv::Mat image = Frame();
-  WatchQueue queue(64, PreviewSettings{});
+  WatchQueue queue(64, state.range(0)
+                           ? std::optional<PreviewSettings>(PreviewSettings{})
+                           : std::nullopt);
   v1::WatchSessionResponse out;
   int64_t i = 0;
   for (auto _ : state) {
@@ -38,21 +44,7 @@ void BM_WatchPushPreviewDue(benchmark::State& state) {
     state.ResumeTiming();
   }
 }
-BENCHMARK(BM_WatchPushPreviewDue)->Unit(benchmark::kMicrosecond);
-
-void BM_WatchPushNoPreview(benchmark::State& state) {
-  const cv::Mat image = Frame();
-  WatchQueue queue(64);
-  v1::WatchSessionResponse out;
-  int64_t i = 0;
-  for (auto _ : state) {
-    queue.Push(ResultAt(++i), image);
-    state.PauseTiming();
-    queue.Pop(absl::ZeroDuration(), out);
-    state.ResumeTiming();
-  }
-}
-BENCHMARK(BM_WatchPushNoPreview)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_WatchPush)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 
 void BM_WatchPopEncodesPreview(benchmark::State& state) {
   const cv::Mat image = Frame();

@@ -9,10 +9,11 @@
 #
 #   scripts/fuzz.sh          # 10 minutes each
 #   scripts/fuzz.sh 30       # the short pass CI runs
+#   FUZZ_TARGETS=grammar scripts/fuzz.sh    # one target
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 seconds=${1:-600}
-targets=(grammar decoder image request)
+targets=(${FUZZ_TARGETS:-grammar decoder image request})
 "$root/deploy/bootstrap.sh"
 cd "$root"
 cmake --preset fuzz > /dev/null
@@ -29,6 +30,7 @@ run() {
     -artifact_prefix="$root/build-fuzz/artifacts/$t-" > "$work/$t.log" 2>&1
 }
 failed=0
+declare -A outcome
 for ((i = 0; i < ${#targets[@]}; i += 2)); do
   pids=()
   for t in "${targets[@]:i:2}"; do
@@ -39,11 +41,14 @@ for ((i = 0; i < ${#targets[@]}; i += 2)); do
     if ! wait "${entry%%:*}"; then
       echo "fuzz: fuzz_${entry#*:} FAILED; see $work/${entry#*:}.log" >&2
       tail -n 30 "$work/${entry#*:}.log" >&2
+      outcome[${entry#*:}]="FAILED (input in build-fuzz/artifacts/)"
       failed=1
+    else
+      outcome[${entry#*:}]="clean"
     fi
   done
 done
 for t in "${targets[@]}"; do
-  echo "fuzz: fuzz_$t: $(grep -o 'stat::number_of_executed_units: [0-9]*' "$work/$t.log" | grep -o '[0-9]*$') runs in ${seconds} s, corpus $(ls "$work/$t" | wc -l) inputs, $(grep -c '^==.*ERROR' "$work/$t.log" || true) errors"
+  echo "fuzz: fuzz_$t: $(grep -o 'stat::number_of_executed_units: [0-9]*' "$work/$t.log" | grep -o '[0-9]*$') runs in ${seconds} s, corpus $(ls "$work/$t" | wc -l) inputs, ${outcome[$t]}"
 done
 exit $failed
