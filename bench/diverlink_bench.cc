@@ -243,6 +243,7 @@ int Soak(testing::ServerProcess& server) {
   const std::vector<std::string> frames = SimFrames(5);
   long warm_rss = 0;
   int failed = 0;
+  std::string series;  // RSS every tenth of the run.
   for (int c = 1; c <= cycles; ++c) {
     auto stub = NewStub(server.address());
     grpc::ClientContext context;
@@ -258,7 +259,11 @@ int Soak(testing::ServerProcess& server) {
     // Vanish mid-stream, as a killed pilot does.
     context.TryCancel();
     (void)stream->Finish();
-    if (c == cycles / 10) warm_rss = Usage(server.pid()).rss_kb;
+    if (c % std::max(1, cycles / 10) == 0) {
+      const long rss = Usage(server.pid()).rss_kb;
+      if (warm_rss == 0) warm_rss = rss;
+      absl::StrAppend(&series, series.empty() ? "" : " ", rss / 1024);
+    }
   }
   // Every session has outlived its TTL and the reaper has run.
   absl::SleepFor(absl::Seconds(3));
@@ -271,11 +276,12 @@ int Soak(testing::ServerProcess& server) {
       "soak: %d cycles of connect, 5 JPEG frames, vanish (session_ttl 1 s)\n"
       "  failed cycles %d; live sessions at the end %d\n"
       "  server RSS after %d cycles %ld MB, after %d cycles %ld MB (%+.1f %%); "
-      "peak %ld MB\n",
+      "peak %ld MB\n"
+      "  RSS every %d cycles (MB): %s\n",
       cycles, failed, live.sessions_size(), cycles / 10, warm_rss / 1024,
       cycles, end.rss_kb / 1024,
       warm_rss > 0 ? 100.0 * (end.rss_kb - warm_rss) / warm_rss : 0.0,
-      end.peak_rss_kb / 1024);
+      end.peak_rss_kb / 1024, std::max(1, cycles / 10), series.c_str());
   return failed == 0 && live.sessions_size() == 0 ? 0 : 1;
 }
 

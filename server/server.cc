@@ -2,6 +2,7 @@
 
 #include "server/server.h"
 
+#include <malloc.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -273,6 +274,9 @@ void DiverLinkServer::ReapLoop() {
   while (!stop_reaper_.WaitForNotificationWithTimeout(period)) {
     if (int freed = registry_.Reap(absl::Now()); freed > 0) {
       LOG_INFO("freed ", freed, " expired session", freed == 1 ? "" : "s");
+      // Each session held its own networks' buffers (tens of MB): give the
+      // pages back rather than keep them in malloc's per-thread arenas.
+      malloc_trim(0);
     }
   }
 }
