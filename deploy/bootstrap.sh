@@ -13,7 +13,7 @@ packages=(
   python3 python3-grpcio python3-grpc-tools python3-protobuf
   python3-numpy python3-opencv python3-torch python3-onnx
   libroscpp-dev libgeometry-msgs-dev ros-core python3-geometry-msgs
-  clang-format tmux libssl-dev openssl
+  clang-format tmux libssl-dev openssl clang libclang-rt-14-dev
 )
 
 missing=()
