@@ -213,7 +213,10 @@ TEST(SimRendererTest, SignerScriptHoldsEachTokenAndMarksTransitions) {
   EXPECT_EQ(script[0].first_frame, 2);
   EXPECT_EQ(script[1].first_frame, 2 + 8 + 3);
   for (int f = 0; f < sim.frames(); ++f) {
-    const Diver& d = sim.At(f).divers[0];
+    // At() returns the world by value: keep it alive while reading it
+    // (AddressSanitizer found the reference dangling).
+    const WorldState world = sim.At(f);
+    const Diver& d = world.divers[0];
     bool held = false;
     for (const ScriptedToken& t : script) {
       if (f >= t.first_frame && f <= t.last_frame) {
