@@ -832,8 +832,7 @@ TEST_F(ServerTest, AStreamsDeadlineEndsItAndTheSessionWaitsForAResume) {
   }
   // Nothing more is sent; the deadline passes.
   EXPECT_FALSE(stream->Read(&response));
-  EXPECT_EQ(stream->Finish().error_code(),
-            grpc::StatusCode::DEADLINE_EXCEEDED);
+  EXPECT_EQ(stream->Finish().error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
   v1::Session session;
   for (int i = 0; i < 100; ++i) {
     ASSERT_TRUE(GetSession("deadline", &session).ok());

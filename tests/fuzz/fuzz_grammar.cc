@@ -6,8 +6,8 @@
 
 #include <cstdint>
 #include <cstdlib>
-#include "absl/strings/string_view.h"
 
+#include "absl/strings/string_view.h"
 #include "fsm/decoder.h"
 #include "fsm/grammar.h"
 
@@ -26,13 +26,12 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   for (int l = 0; l < diverlink::fsm::kGestureCount; ++l) {
     for (int r = 0; r < diverlink::fsm::kGestureCount; ++r) {
       t += absl::Milliseconds(100);
-      const diverlink::fsm::Step step = decoder.Observe(
-          diverlink::fsm::GesturePair{static_cast<Gesture>(l),
-                                      static_cast<Gesture>(r)},
-          t);
+      const diverlink::fsm::Step step =
+          decoder.Observe(diverlink::fsm::GesturePair{static_cast<Gesture>(l),
+                                                      static_cast<Gesture>(r)},
+                          t);
       if (step.event_count < 0 || step.event_count > 3) std::abort();
-      if (step.emitted != nullptr && step.emitted->Text().empty())
-        std::abort();
+      if (step.emitted != nullptr && step.emitted->Text().empty()) std::abort();
     }
   }
   return 0;

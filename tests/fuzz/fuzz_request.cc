@@ -52,8 +52,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     at += length;
     if (session == nullptr) {
       if (!request.has_open()) break;  // The server ends such a stream.
-      auto created = diverlink::server::Session::Create(
-          "fuzz", request.open(), Defaults(), start);
+      auto created = diverlink::server::Session::Create("fuzz", request.open(),
+                                                        Defaults(), start);
       if (!created.ok()) {
         if (created.status().message().empty()) std::abort();
         break;
@@ -62,9 +62,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       continue;
     }
     if (!request.has_frame()) continue;  // Answered with an error, no state.
-    session->ProcessFrame(request.frame(),
-                          start + absl::Milliseconds(100 * ++frames), 0,
-                          result);
+    session->ProcessFrame(
+        request.frame(), start + absl::Milliseconds(100 * ++frames), 0, result);
     if (result.sequence() != request.frame().sequence()) std::abort();
     if (result.status().code() != 0 && result.status().message().empty())
       std::abort();
