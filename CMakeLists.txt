@@ -29,6 +29,11 @@ find_package(OpenSSL REQUIRED)
 add_library(diverlink_warnings INTERFACE)
 target_compile_options(diverlink_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
                        -Wnon-virtual-dtor -Wold-style-cast -Wcast-align -Woverloaded-virtual)
+# Clang checks the ABSL_GUARDED_BY annotations (the fuzz preset builds with
+# it); GCC has no such analysis.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  target_compile_options(diverlink_warnings INTERFACE -Wthread-safety)
+endif()
 if(DIVERLINK_WERROR)
   target_compile_options(diverlink_warnings INTERFACE -Werror)
 endif()
