@@ -71,6 +71,15 @@ TEST(AnnotateTest, BoxesAreDrawnWhereTheirNormalisedCoordinatesSay) {
   EXPECT_GT(cv::countNonZero(bottom.reshape(1)), 500);
 }
 
+TEST(AnnotateTest, AFlatOrTinyImageIsDrawnOnWithoutFault) {
+  for (const cv::Size size :
+       {cv::Size(640, 2), cv::Size(3, 3), cv::Size(1, 400)}) {
+    cv::Mat image(size, CV_8UC3, cv::Scalar(0, 0, 0));
+    Annotate(DiverAndHands(), "STOP HOVER 20s GO", image);
+    EXPECT_EQ(image.size(), size);
+  }
+}
+
 TEST(VideoRecorderTest, WritesAVideoThatOpensWithItsFramesAndSize) {
   for (const char* name : {"/watch.avi", "/watch.mp4"}) {
     const std::string path = testing::MakeTempDir() + name;

@@ -45,8 +45,10 @@ void Label(cv::Mat& image, const std::string& text, cv::Point origin,
            const cv::Scalar& colour, const Pen& pen) {
   int baseline = 0;
   const cv::Size size = cv::getTextSize(text, kFont, pen.scale, 1, &baseline);
+  // Kept inside the image where it fits (a very flat image clips it).
   origin.x = std::clamp(origin.x, 0, std::max(0, image.cols - size.width));
-  origin.y = std::clamp(origin.y, size.height, image.rows - baseline);
+  origin.y = std::clamp(origin.y, size.height,
+                        std::max(size.height, image.rows - baseline));
   cv::rectangle(image,
                 cv::Rect(origin.x - 2, origin.y - size.height - 2,
                          size.width + 4, size.height + baseline + 4),
