@@ -371,6 +371,10 @@ std::optional<MdpmDetection> MdpmTracker::Process(const cv::Mat& bgr,
                                                   absl::Time time) {
   if (bgr.empty() || bgr.type() != CV_8UC3) return std::nullopt;
   if (bgr.size() != frame_size_) Configure(bgr.size());
+  // A frame narrower or lower than one window has no window to watch
+  // (found by fuzz_request: a 200x2 frame read past its last row).
+  if (grid_.width * window_ > bgr.cols || grid_.height * window_ > bgr.rows)
+    return std::nullopt;
   std::vector<float> values;
   WindowValues(bgr, values);
   if (params_.relative) {

@@ -84,6 +84,18 @@ v1::PipelineConfig EffectivePipelines(const v1::PipelineConfig& requested,
   return p;
 }
 
+// OpenCV reports input it cannot take by throwing. One odd frame must not
+// take the server, and every robot on it, down: the stage fails as a model
+// failure does.
+template <typename Stage>
+auto Guarded(Stage&& stage) -> decltype(stage()) {
+  try {
+    return stage();
+  } catch (const cv::Exception& e) {
+    return absl::InternalError(absl::StrCat("OpenCV: ", e.what()));
+  }
+}
+
 void SetStatus(v1::FrameResult& result, const absl::Status& status) {
   result.mutable_status()->set_code(static_cast<int>(status.code()));
   result.mutable_status()->set_message(std::string(status.message()));
@@ -423,7 +435,9 @@ void Session::DetectDiver(const cv::Mat& image, absl::Time capture_time,
   cv::Mat bgr = image;
   if (image.channels() == 1) cv::cvtColor(image, bgr, cv::COLOR_GRAY2BGR);
   absl::StatusOr<std::vector<perception::Detection>> found =
-      diver_detector_->Detect(bgr, capture_time);
+      Guarded([&, detector = diver_detector_.get()] {
+        return detector->Detect(bgr, capture_time);
+      });
   if (!found.ok()) {
     // The frame itself was good (the decoder still runs on it); the model
     // failed. Nothing is reported rather than a stale box.
@@ -471,7 +485,9 @@ std::optional<fsm::GesturePair> Session::RecognizeGestures(
   cv::Mat bgr = image;
   if (image.channels() == 1) cv::cvtColor(image, bgr, cv::COLOR_GRAY2BGR);
   absl::StatusOr<std::vector<perception::HandDetection>> hands =
-      gesture_recognizer_->Recognize(bgr, capture_time);
+      Guarded([&, recognizer = gesture_recognizer_.get()] {
+        return recognizer->Recognize(bgr, capture_time);
+      });
   ToProto(absl::Now() - start,
           *result.mutable_timings()->mutable_gesture_recognition());
   if (!hands.ok()) {

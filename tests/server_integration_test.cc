@@ -1192,6 +1192,32 @@ TEST_F(ServerTest, MdpmSessionGetsDiverBoxesOfASyntheticSwimmer) {
   EXPECT_EQ(on_the_diver, detections);
 }
 
+// Found by fuzz_request: a frame lower than one MDPM window read past its
+// last row, and OpenCV's exception took the whole server down. Such a frame
+// now gets its result with no diver, and the session goes on.
+TEST_F(ServerTest, AnMdpmFrameSmallerThanAWindowFindsNothingAndCrashesNothing) {
+  v1::OpenSession open;
+  open.set_session_id("mdpm-tiny");
+  open.mutable_pipelines()->set_diver_detector(v1::DIVER_DETECTOR_MDPM);
+  open.mutable_pipelines()->set_gesture_recognizer(v1::GESTURE_RECOGNIZER_NONE);
+  auto stream = SessionStream::Open(*stub_, open, absl::Seconds(30));
+  ASSERT_TRUE(stream.ok()) << stream.status();
+  FrameMaker maker;
+  for (const cv::Size size :
+       {cv::Size(200, 2), cv::Size(3, 300), cv::Size(160, 120)}) {
+    v1::Frame f = maker.Next(nullptr);
+    f.mutable_image()->set_encoding(v1::Image::BGR8);
+    f.mutable_image()->set_width(static_cast<uint32_t>(size.width));
+    f.mutable_image()->set_height(static_cast<uint32_t>(size.height));
+    f.mutable_image()->set_data(std::string(size.area() * 3, '\x50'));
+    auto r = (*stream)->Send(f);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_EQ(r->status().code(), 0) << r->status().message();
+    EXPECT_EQ(r->divers_size(), 0);
+  }
+  EXPECT_TRUE((*stream)->Finish().ok());
+}
+
 TEST_F(ServerTest, BadMdpmOptionsAreRefusedAtOpen) {
   v1::OpenSession open;
   open.mutable_pipelines()->set_diver_detector(v1::DIVER_DETECTOR_MDPM);
