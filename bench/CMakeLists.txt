@@ -53,7 +53,8 @@ target_link_libraries(watch_bench PRIVATE diverlink_server diverlink_common benc
 if(TARGET diverlink_test_support)
   add_executable(diverlink-bench diverlink_bench.cc)
   target_compile_definitions(diverlink-bench PRIVATE DIVERLINK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  target_link_libraries(diverlink-bench PRIVATE diverlink_test_support diverlink_api_proto diverlink_sim
+  target_link_libraries(diverlink-bench PRIVATE diverlink_test_support diverlink_api_proto diverlink_common
+                        diverlink_sim
                         gRPC::grpc++ ${OpenCV_LIBS} absl::flags absl::flags_parse absl::flags_usage
                         absl::strings absl::str_format absl::time Threads::Threads diverlink_warnings)
   add_dependencies(diverlink-bench diverlinkd)

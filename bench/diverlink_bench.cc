@@ -36,6 +36,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/time/clock.h"
+#include "common/proto_time.h"
 #include "diverlink/v1/diverlink.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 #include "opencv2/imgcodecs.hpp"
@@ -118,11 +119,7 @@ v1::StreamSessionRequest FrameRequest(uint64_t sequence,
   v1::StreamSessionRequest request;
   v1::Frame* frame = request.mutable_frame();
   frame->set_sequence(sequence);
-  const absl::Time now = absl::Now();
-  frame->mutable_capture_time()->set_seconds(absl::ToUnixSeconds(now));
-  frame->mutable_capture_time()->set_nanos(
-      static_cast<int32_t>(absl::ToInt64Nanoseconds(
-          now - absl::FromUnixSeconds(absl::ToUnixSeconds(now)))));
+  ToProto(absl::Now(), *frame->mutable_capture_time());
   frame->mutable_image()->set_encoding(v1::Image::JPEG);
   frame->mutable_image()->set_data(jpeg);
   return request;

@@ -3,7 +3,7 @@
 add_library(diverlink_client STATIC connection.cc session_stream.cc scripted_session.cc)
 target_include_directories(diverlink_client PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_client PUBLIC diverlink_api_proto gRPC::grpc++ absl::statusor absl::time
-                      PRIVATE absl::strings diverlink_warnings)
+                      PRIVATE diverlink_common absl::strings diverlink_warnings)
 
 # --tls_ca, --tls_cert, --tls_key, --tls_server_name, --token_file.
 add_library(diverlink_connection_flags STATIC connection_flags.cc)

@@ -2,14 +2,13 @@
 
 #include "client/connection.h"
 
-#include <fstream>
-#include <sstream>
 #include <utility>
 #include <vector>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "common/textproto.h"
 #include "grpcpp/create_channel.h"
 #include "grpcpp/security/credentials.h"
 #include "grpcpp/support/client_interceptor.h"
@@ -17,16 +16,12 @@
 namespace diverlink::client {
 namespace {
 
-absl::Status ReadFile(const std::string& what, const std::string& path,
+// ReadTextFile, with what the file is for in the error.
+absl::Status ReadFile(absl::string_view what, const std::string& path,
                       std::string& out) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) {
-    return absl::NotFoundError(
-        absl::StrCat(what, " ", path, ": cannot be read"));
+  if (absl::Status s = ReadTextFile(path, out); !s.ok()) {
+    return absl::Status(s.code(), absl::StrCat(what, ": ", s.message()));
   }
-  std::ostringstream text;
-  text << in.rdbuf();
-  out = text.str();
   return absl::OkStatus();
 }
 

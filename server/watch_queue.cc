@@ -11,8 +11,10 @@
 
 namespace diverlink::server {
 
-cv::Mat WatchQueue::PreviewOf(const cv::Mat& image, absl::Time capture_time) {
+cv::Mat WatchQueue::PreviewOf(const cv::Mat& image,
+                              const v1::FrameResult& result) {
   if (!preview_ || image.empty()) return cv::Mat();
+  const absl::Time capture_time = FromProto(result.capture_time());
   // A clock that steps back starts the interval again rather than stopping
   // previews until it catches up.
   if (capture_time >= last_preview_ &&
@@ -42,8 +44,7 @@ void WatchQueue::Push(const v1::FrameResult& result, const cv::Mat& image) {
     queue_.pop_front();
     ++dropped_;
   }
-  queue_.push_back(
-      Entry{result, PreviewOf(image, FromProto(result.capture_time()))});
+  queue_.push_back(Entry{result, PreviewOf(image, result)});
 }
 
 void WatchQueue::Close() {

@@ -57,8 +57,8 @@ class WatchQueue {
     cv::Mat preview;  // Empty: none due.
   };
 
-  // A downscaled copy of `image` when a preview is due at `capture_time`.
-  cv::Mat PreviewOf(const cv::Mat& image, absl::Time capture_time)
+  // A downscaled copy of `image` when a preview is due for `result`.
+  cv::Mat PreviewOf(const cv::Mat& image, const v1::FrameResult& result)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const int capacity_;
