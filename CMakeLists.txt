@@ -23,6 +23,9 @@ find_package(absl CONFIG REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio dnn)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(OpenSSL REQUIRED)
+find_package(PkgConfig REQUIRED)
+# The metrics endpoint's HTTP server (Debian's libcpp-httplib-dev).
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
 # Warnings for the project's own code (generated code and system headers are
 # exempt: they are compiled as SYSTEM includes).
@@ -65,5 +68,4 @@ if(DIVERLINK_BUILD_BENCHMARKS)
   find_package(benchmark CONFIG REQUIRED)
   add_subdirectory(bench)
 endif()
-
-install(DIRECTORY config/ DESTINATION ${CMAKE_INSTALL_PREFIX}/share/diverlink/config)
+add_subdirectory(deploy)

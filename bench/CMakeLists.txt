@@ -48,6 +48,11 @@ add_executable(watch_bench watch_bench.cc)
 target_link_libraries(watch_bench PRIVATE diverlink_server diverlink_common benchmark::benchmark
                       diverlink_warnings)
 
+# What recording and rendering metrics cost.
+add_executable(metrics_bench metrics_bench.cc)
+target_link_libraries(metrics_bench PRIVATE diverlink_server diverlink_common benchmark::benchmark
+                      diverlink_warnings)
+
 # diverlink-bench load|soak: many sessions against a real diverlinkd it
 # starts (tests/server_process.h), for the reliability figures.
 if(TARGET diverlink_test_support)

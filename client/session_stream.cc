@@ -15,6 +15,11 @@ absl::Status FromGrpc(const grpc::Status& status) {
                       status.error_message());
 }
 
+void RouteToSession(grpc::ClientContext& context,
+                    const std::string& session_id) {
+  if (!session_id.empty()) context.AddMetadata(kSessionIdHeader, session_id);
+}
+
 absl::StatusOr<std::unique_ptr<SessionStream>> SessionStream::Open(
     v1::DiverLink::Stub& stub, const v1::OpenSession& open,
     absl::Duration deadline) {
@@ -22,6 +27,7 @@ absl::StatusOr<std::unique_ptr<SessionStream>> SessionStream::Open(
   if (deadline != absl::InfiniteDuration()) {
     s->context_.set_deadline(absl::ToChronoTime(absl::Now() + deadline));
   }
+  RouteToSession(s->context_, open.session_id());
   s->stream_ = stub.StreamSession(&s->context_);
   *s->request_.mutable_open() = open;
   if (!s->stream_->Write(s->request_) || !s->stream_->Read(&s->response_)) {

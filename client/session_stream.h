@@ -67,6 +67,16 @@ class SessionStream {
 // The Status of a gRPC call, as an absl::Status.
 absl::Status FromGrpc(const grpc::Status& status);
 
+// The metadata header a front proxy routes on (deploy/k8s/envoy.yaml hashes
+// it), so that every call about one session reaches the replica holding
+// its decoder state.
+inline constexpr char kSessionIdHeader[] = "diverlink-session-id";
+
+// Adds kSessionIdHeader to a call about session `session_id` (nothing for
+// an empty id: the server will name the session).
+void RouteToSession(grpc::ClientContext& context,
+                    const std::string& session_id);
+
 }  // namespace diverlink::client
 
 #endif  // DIVERLINK_CLIENT_SESSION_STREAM_H_

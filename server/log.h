@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 //
-// Minimal line logging to stderr: "2026-12-12T13:00:00.123Z I message".
+// Minimal line logging to stderr (the journal, under systemd), as text,
+// "2026-12-12T13:00:00.123Z I message", or as JSON for log collectors,
+// {"time":"2026-12-12T13:00:00.123Z","level":"info","message":"..."}.
 // One write per line, so lines from different threads do not interleave.
 
 #ifndef DIVERLINK_SERVER_LOG_H_
@@ -12,6 +14,12 @@
 
 namespace diverlink::server {
 
+enum class LogFormat { kText, kJson };
+
+// For every later line, from any thread. Default: kText.
+void SetLogFormat(LogFormat format);
+
+// `level`: 'I', 'W' or 'E'.
 void WriteLogLine(char level, const std::string& message);
 
 }  // namespace diverlink::server

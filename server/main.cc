@@ -75,6 +75,11 @@ ABSL_FLAG(bool, allow_insecure_remote, false,
 ABSL_FLAG(std::string, access_file, "",
           "Access file of per-role tokens (server/access.proto); empty: no "
           "authentication.");
+ABSL_FLAG(std::string, metrics_listen, "",
+          "host:port of a plain-HTTP Prometheus endpoint (/metrics); port 0 "
+          "picks a free one; empty: none.");
+ABSL_FLAG(std::string, log_format, "text",
+          "\"text\", or \"json\" for one JSON object per log line.");
 ABSL_FLAG(std::string, port_file, "",
           "Write the first bound address's port to this file once serving (for "
           "scripts).");
@@ -144,6 +149,8 @@ absl::StatusOr<ServerOptions> OptionsFromFlags() {
   OverrideIfGiven(FLAGS_tls_client_ca, options.tls_client_ca_file);
   OverrideIfGiven(FLAGS_allow_insecure_remote, options.allow_insecure_remote);
   OverrideIfGiven(FLAGS_access_file, options.access_file);
+  OverrideIfGiven(FLAGS_metrics_listen, options.metrics_listen);
+  OverrideIfGiven(FLAGS_log_format, options.log_format);
   return options;
 }
 
@@ -155,6 +162,8 @@ int Run() {
     LOG_ERROR("diverlinkd: ", options.status().message());
     return 2;
   }
+  SetLogFormat(options->log_format == "json" ? LogFormat::kJson
+                                             : LogFormat::kText);
   // Block the shutdown signals in every thread (gRPC's included) so that
   // this thread alone receives them, with sigwait.
   sigset_t signals;
@@ -170,6 +179,10 @@ int Run() {
   }
   LOG_INFO("diverlinkd listening on ",
            absl::StrJoin((*server)->addresses(), ", "));
+  if (!(*server)->metrics_address().empty()) {
+    LOG_INFO("diverlinkd metrics on http://", (*server)->metrics_address(),
+             "/metrics");
+  }
   if (const std::string port_file = absl::GetFlag(FLAGS_port_file);
       !port_file.empty()) {
     const std::string& first = (*server)->addresses().front();

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <utility>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "common/proto_time.h"
 #include "common/textproto.h"
@@ -102,6 +103,9 @@ absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
     options.allow_insecure_remote = config.allow_insecure_remote();
   if (config.has_access_file())
     options.access_file = Resolve(dir, config.access_file());
+  if (config.has_metrics_listen())
+    options.metrics_listen = config.metrics_listen();
+  if (config.has_log_format()) options.log_format = config.log_format();
   if (absl::Status s = ValidateOptions(options); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
   }
@@ -136,6 +140,15 @@ absl::Status ValidateOptions(const ServerOptions& o) {
     return bad("watch_queue_size: must be at least 1");
   if (o.frame_queue_size < 1 || o.frame_queue_size > 64)
     return bad("frame_queue_size: must be 1-64");
+  if (o.log_format != "text" && o.log_format != "json")
+    return bad(absl::StrCat("log_format: \"", o.log_format,
+                            "\" is neither \"text\" nor \"json\""));
+  if (!o.metrics_listen.empty() &&
+      (absl::StartsWith(o.metrics_listen, "unix:") ||
+       o.metrics_listen.rfind(':') == std::string::npos)) {
+    return bad(absl::StrCat("metrics_listen: \"", o.metrics_listen,
+                            "\" is not host:port"));
+  }
   if (o.max_preview_side < 16 || o.max_preview_side > 4096)
     return bad("max_preview_side: must be 16-4096");
   if (!(o.max_preview_fps > 0 && o.max_preview_fps <= 100))

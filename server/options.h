@@ -57,6 +57,10 @@ struct ServerOptions {
   bool allow_insecure_remote = false;
   // server/access.proto; empty: no authentication.
   std::string access_file;
+  // "host:port" of the Prometheus endpoint; empty: none.
+  std::string metrics_listen;
+  // "text" or "json".
+  std::string log_format = "text";
 };
 
 // Reads a config file over `options`: fields the file sets replace those in

@@ -185,7 +185,8 @@ DiverLinkServer::DiverLinkServer(const ServerOptions& options,
       access_(std::move(access)),
       registry_(defaults, options.max_sessions,
                 options.max_sessions_per_identity, options.session_ttl),
-      service_(registry_, defaults, access_.get()) {}
+      metrics_([this] { return registry_.CountByState(); }),
+      service_(registry_, defaults, metrics_, access_.get()) {}
 
 absl::StatusOr<std::unique_ptr<DiverLinkServer>> DiverLinkServer::Start(
     const ServerOptions& options) {
@@ -218,6 +219,13 @@ absl::StatusOr<std::unique_ptr<DiverLinkServer>> DiverLinkServer::Start(
 
   std::unique_ptr<DiverLinkServer> server(
       new DiverLinkServer(options, *std::move(defaults), std::move(access)));
+  if (!options.metrics_listen.empty()) {
+    auto endpoint = MetricsEndpoint::Start(
+        options.metrics_listen,
+        [metrics = &server->metrics_] { return metrics->Render(); });
+    if (!endpoint.ok()) return endpoint.status();
+    server->metrics_endpoint_ = *std::move(endpoint);
+  }
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;

@@ -2,7 +2,8 @@
 //
 // The diverlinkd server: loads grammars, serves diverlink.v1.DiverLink with
 // the standard gRPC health service and server reflection on every listen
-// address, frees expired sessions, and shuts down gracefully.
+// address, frees expired sessions, serves Prometheus metrics when asked,
+// and shuts down gracefully.
 
 #ifndef DIVERLINK_SERVER_SERVER_H_
 #define DIVERLINK_SERVER_SERVER_H_
@@ -16,7 +17,9 @@
 #include "absl/synchronization/notification.h"
 #include "grpcpp/server.h"
 #include "server/access.h"
+#include "server/metrics_endpoint.h"
 #include "server/options.h"
+#include "server/server_metrics.h"
 #include "server/service.h"
 #include "server/session_registry.h"
 
@@ -33,7 +36,7 @@ class DiverLinkServer {
   // serving. INVALID_ARGUMENT for bad settings, grammar or access files or
   // plaintext on a non-loopback address (unless allowed), NOT_FOUND or
   // PERMISSION_DENIED for files it cannot or must not read, UNAVAILABLE
-  // when an address cannot be bound.
+  // when an address (metrics_listen's included) cannot be bound.
   static absl::StatusOr<std::unique_ptr<DiverLinkServer>> Start(
       const ServerOptions& options);
 
@@ -43,6 +46,10 @@ class DiverLinkServer {
 
   // The bound addresses, with the ports picked for port 0.
   const std::vector<std::string>& addresses() const { return addresses_; }
+  // The metrics endpoint's "host:port"; empty when metrics_listen is unset.
+  std::string metrics_address() const {
+    return metrics_endpoint_ ? metrics_endpoint_->address() : "";
+  }
 
   // Reports NOT_SERVING, lets streams finish their current frame and end
   // (UNAVAILABLE), cancels what is left after the grace period, and frees
@@ -57,7 +64,9 @@ class DiverLinkServer {
   const ServerOptions options_;
   const std::unique_ptr<const AccessPolicy> access_;  // Null: no auth.
   SessionRegistry registry_;
+  ServerMetrics metrics_;
   DiverLinkService service_;
+  std::unique_ptr<MetricsEndpoint> metrics_endpoint_;  // Null: none.
   std::unique_ptr<grpc::Server> server_;
   std::vector<std::string> addresses_;
   absl::Notification stop_reaper_;

@@ -40,10 +40,12 @@ class DiverLinkService::StreamScope {
   explicit StreamScope(DiverLinkService& service) : service_(service) {
     absl::MutexLock lock(&service_.mu_);
     ++service_.active_streams_;
+    service_.metrics_.StreamStarted();
   }
   ~StreamScope() {
     absl::MutexLock lock(&service_.mu_);
     --service_.active_streams_;
+    service_.metrics_.StreamEnded();
   }
 
  private:
@@ -60,9 +62,11 @@ bool DiverLinkService::WaitForStreamsToEnd(absl::Time deadline) {
 
 DiverLinkService::DiverLinkService(SessionRegistry& registry,
                                    SessionDefaults analysis_defaults,
+                                   ServerMetrics& metrics,
                                    const AccessPolicy* access)
     : registry_(registry),
       analysis_defaults_(Untracked(std::move(analysis_defaults))),
+      metrics_(metrics),
       access_(access) {}
 
 absl::StatusOr<const Caller*> DiverLinkService::Authenticate(
@@ -140,6 +144,7 @@ grpc::Status DiverLinkService::StreamSession(
     return ToGrpc(attachment.status());
   }
   Session& session = *attachment->session;
+  metrics_.SessionOpened(attachment->resumed);
   LOG_INFO(attachment->resumed ? "resumed" : "opened", " session ",
            session.id(), " for robot \"", request.open().robot().robot_id(),
            "\" from ", context->peer());
@@ -160,6 +165,7 @@ grpc::Status DiverLinkService::StreamSession(
     v1::StreamSessionRequest next;
     while (stream->Read(&next)) {
       if (stop_reading.load()) break;
+      metrics_.FrameReceived();
       frames.Push(Arrival{std::move(next), absl::Now()});
       next.Clear();
     }
@@ -180,6 +186,7 @@ grpc::Status DiverLinkService::StreamSession(
       result->mutable_status()->set_message(
           "expected a frame: the session is already open");
     }
+    metrics_.RecordResult(*result);
     writing = stream->Write(response);
     if (draining_.load()) {
       status = Draining();

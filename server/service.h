@@ -17,14 +17,17 @@
 #include "absl/synchronization/mutex.h"
 #include "diverlink/v1/diverlink.grpc.pb.h"
 #include "server/access.h"
+#include "server/server_metrics.h"
 #include "server/session_registry.h"
 
 namespace diverlink::server {
 
 class DiverLinkService final : public v1::DiverLink::Service {
  public:
-  // `access` (null: no authentication) must outlive the service.
+  // `metrics` gets what the streams do. It and `access` (null: no
+  // authentication) must outlive the service.
   DiverLinkService(SessionRegistry& registry, SessionDefaults analysis_defaults,
+                   ServerMetrics& metrics,
                    const AccessPolicy* access = nullptr);
 
   // Asks every stream and watch to end after its current message; new
@@ -82,6 +85,7 @@ class DiverLinkService final : public v1::DiverLink::Service {
 
   SessionRegistry& registry_;
   const SessionDefaults analysis_defaults_;
+  ServerMetrics& metrics_;
   const AccessPolicy* const access_;
   std::atomic<bool> draining_{false};
   absl::Mutex mu_;

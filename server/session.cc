@@ -556,6 +556,7 @@ absl::StatusOr<uint64_t> Session::Attach(std::function<void()> cancel,
     }
     token = next_token_++;
     attached_token_ = token;
+    attached_.store(true);
     cancel_stream_ = std::move(cancel);
     expire_time_ = absl::InfiniteFuture();
   }
@@ -567,6 +568,7 @@ void Session::Detach(uint64_t token, absl::Time now, absl::Duration ttl) {
   absl::MutexLock lock(&mu_);
   if (attached_token_ != token) return;
   attached_token_ = 0;
+  attached_.store(false);
   cancel_stream_ = nullptr;
   expire_time_ = now + ttl;
 }
@@ -585,6 +587,7 @@ void Session::Close() {
     cancel = std::move(cancel_stream_);
     cancel_stream_ = nullptr;
     attached_token_ = 0;
+    attached_.store(false);
     watchers.swap(watchers_);
   }
   if (cancel) cancel();

@@ -10,6 +10,7 @@
 #ifndef DIVERLINK_SERVER_SESSION_H_
 #define DIVERLINK_SERVER_SESSION_H_
 
+#include <atomic>
 #include <cstdint>
 #include <deque>
 #include <functional>
@@ -102,6 +103,9 @@ class Session {
   absl::StatusOr<uint64_t> Attach(std::function<void()> cancel, bool take_over);
   // Detaches the stream `token` (no-op when another stream took over).
   void Detach(uint64_t token, absl::Time now, absl::Duration ttl);
+  // Whether a stream is attached; lock-free, so that counting sessions
+  // (metrics) never waits on a frame being processed.
+  bool attached() const { return attached_.load(); }
   // True when no stream is attached and the TTL has passed.
   bool Expired(absl::Time now) const;
   // Cancels the attached stream and ends every watch. Idempotent.
@@ -180,6 +184,7 @@ class Session {
   absl::Duration latency_sum_ ABSL_GUARDED_BY(mu_);
 
   uint64_t attached_token_ ABSL_GUARDED_BY(mu_) = 0;  // 0: detached.
+  std::atomic<bool> attached_{false};  // attached_token_ != 0, for attached().
   uint64_t next_token_ ABSL_GUARDED_BY(mu_) = 1;
   std::function<void()> cancel_stream_ ABSL_GUARDED_BY(mu_);
   absl::Time expire_time_ ABSL_GUARDED_BY(mu_) = absl::InfiniteFuture();

@@ -161,4 +161,13 @@ size_t SessionRegistry::size() const {
   return sessions_.size();
 }
 
+ServerMetrics::SessionCounts SessionRegistry::CountByState() const {
+  absl::MutexLock lock(&mu_);
+  ServerMetrics::SessionCounts counts;
+  for (const auto& [id, session] : sessions_) {
+    ++(session->attached() ? counts.attached : counts.detached);
+  }
+  return counts;
+}
+
 }  // namespace diverlink::server

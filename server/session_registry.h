@@ -19,6 +19,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "diverlink/v1/diverlink.pb.h"
+#include "server/server_metrics.h"
 #include "server/session.h"
 
 namespace diverlink::server {
@@ -75,6 +76,8 @@ class SessionRegistry {
   void CloseAll();
 
   size_t size() const;
+  // Live sessions with a stream attached, and without.
+  ServerMetrics::SessionCounts CountByState() const;
 
  private:
   std::string NewId() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);

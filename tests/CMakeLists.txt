@@ -29,11 +29,12 @@ diverlink_test(grammar_test grammar_test.cc diverlink_fsm)
 diverlink_test(decoder_test decoder_test.cc diverlink_fsm)
 diverlink_test(image_decoder_test image_decoder_test.cc diverlink_perception)
 
-# Support for tests that run the real server: test-only copies of the
-# health and reflection protos, and a harness that runs diverlinkd.
+# Support for tests that run the real server: a test-only copy of the
+# reflection proto, and a harness that runs diverlinkd.
 diverlink_proto_library(diverlink_test_grpc_proto
-  PROTOS grpc/health/v1/health.proto grpc/reflection/v1alpha/reflection.proto GRPC
+  PROTOS grpc/reflection/v1alpha/reflection.proto GRPC
   PROTO_ROOT ${CMAKE_CURRENT_SOURCE_DIR}/proto)
+target_link_libraries(diverlink_test_grpc_proto PUBLIC diverlink_health_proto)
 add_library(diverlink_test_support STATIC server_process.cc)
 target_include_directories(diverlink_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(diverlink_test_support PRIVATE DIVERLINK_BINARY_DIR="${PROJECT_BINARY_DIR}")
@@ -112,6 +113,13 @@ diverlink_test(pilot_closed_loop_test pilot_closed_loop_test.cc diverlink_pilot 
   TIMEOUT 600 LABELS heavy)
 add_dependencies(pilot_closed_loop_test diverlinkd)
 
+# diverlink-batch: a recorded sim dive re-processed matches the pilot's live
+# run of it; bad input fails alone and by name; its results file and
+# progress text.
+diverlink_test(batch_test batch_test.cc diverlink_batch diverlink_results_log diverlink_test_support
+               absl::strings absl::str_format gRPC::grpc++)
+add_dependencies(batch_test diverlinkd diverlink-pilot diverlink-batch diverlink-synth)
+
 diverlink_test(frame_queue_test frame_queue_test.cc diverlink_server)
 
 # diverlink-impair: latency, jitter, a bandwidth cap and cuts, in user space.
@@ -130,3 +138,21 @@ diverlink_test(console_record_test console_record_test.cc diverlink_console_reco
 diverlink_test(console_test console_test.cc diverlink_client diverlink_test_support diverlink_sim
                ${OpenCV_LIBS} absl::strings)
 add_dependencies(console_test diverlinkd diverlink-console)
+
+# Metrics: the registry's text format, and the server's endpoint counting a
+# stream exactly.
+diverlink_test(metrics_test metrics_test.cc diverlink_server diverlink_client diverlink_test_support
+               PkgConfig::HTTPLIB absl::strings)
+add_dependencies(metrics_test diverlinkd)
+target_compile_definitions(metrics_test PRIVATE DIVERLINK_VERSION="${PROJECT_VERSION}")
+
+# Deployment: the container, cluster and dashboard files, statically (no
+# Docker, Kubernetes or Envoy here); then the install target and the
+# systemd units' commands running a sim dive with metrics scraped.
+add_test(NAME deploy_static_test
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/static_check_test.py
+                 --repo=${PROJECT_SOURCE_DIR})
+add_test(NAME install_test
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/install_test.py
+                 --repo=${PROJECT_SOURCE_DIR} --build=${PROJECT_BINARY_DIR})
+set_tests_properties(install_test PROPERTIES TIMEOUT 300)

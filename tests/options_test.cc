@@ -52,6 +52,8 @@ TEST(OptionsTest, ShippedExampleConfigHoldsTheBuiltInDefaults) {
   EXPECT_EQ(from_file.gesture_model, defaults.gesture_model);
   EXPECT_EQ(from_file.hand_colours, defaults.hand_colours);
   EXPECT_EQ(from_file.gesture_detector, defaults.gesture_detector);
+  EXPECT_EQ(from_file.metrics_listen, defaults.metrics_listen);
+  EXPECT_EQ(from_file.log_format, defaults.log_format);
   EXPECT_TRUE(from_file.grammars.empty());
 }
 

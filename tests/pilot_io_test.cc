@@ -8,9 +8,9 @@
 #include <string>
 #include <vector>
 
+#include "client/frame_source.h"
 #include "client/pilot/closed_loop.h"
 #include "client/pilot/config.h"
-#include "client/pilot/frame_source.h"
 #include "client/pilot/pilot.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -21,6 +21,10 @@
 namespace diverlink::pilot {
 namespace {
 
+using client::CapturedFrame;
+using client::ListImages;
+using client::OpenFrameSource;
+using client::Pacing;
 using ::testing::HasSubstr;
 
 void WriteFile(const std::string& path, const std::string& text) {
@@ -112,6 +116,8 @@ TEST(FrameSourceTest, AFolderSkipsWhatIsAlreadyPastWhenThePilotIsBehind) {
   auto late = (*source)->Next();
   ASSERT_TRUE(late.ok()) << late.status();
   EXPECT_GE((*source)->skipped(), 10);
+  // The frame keeps its place in the folder, so the skip shows as a gap.
+  EXPECT_EQ(late->index, (*source)->skipped());
   EXPECT_GE(late->time - opened, absl::Milliseconds(100));
   int rest = 0;
   while ((*source)->Next().ok()) ++rest;
@@ -146,17 +152,21 @@ TEST(FrameSourceTest, MissingOrMisspelledSourcesAreRefusedByName) {
             absl::StatusCode::kInvalidArgument);
 }
 
-TEST(FrameSourceTest, AVideoFilePlaysItsFramesInRealTimeThenEnds) {
+// A video of `frames` frames at `fps`.
+std::string WriteVideo(int frames, double fps = 20) {
   const std::string path = testing::MakeTempDir() + "/dive.avi";
-  {
-    // OpenCV's own MJPEG writer: no codec library needed.
-    cv::VideoWriter writer(path, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'),
-                           20, cv::Size(64, 48));
-    ASSERT_TRUE(writer.isOpened());
-    for (int i = 0; i < 4; ++i) {
-      writer.write(cv::Mat(48, 64, CV_8UC3, cv::Scalar::all(40 * i)));
-    }
+  // OpenCV's own MJPEG writer: no codec library needed.
+  cv::VideoWriter writer(path, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), fps,
+                         cv::Size(64, 48));
+  EXPECT_TRUE(writer.isOpened());
+  for (int i = 0; i < frames; ++i) {
+    writer.write(cv::Mat(48, 64, CV_8UC3, cv::Scalar::all(10 * i)));
   }
+  return path;
+}
+
+TEST(FrameSourceTest, AVideoFilePlaysItsFramesInRealTimeThenEnds) {
+  const std::string path = WriteVideo(4);
   auto source = OpenFrameSource("file:" + path, 10);
   ASSERT_TRUE(source.ok()) << source.status();
   std::vector<absl::Time> times;
@@ -168,6 +178,74 @@ TEST(FrameSourceTest, AVideoFilePlaysItsFramesInRealTimeThenEnds) {
   // The file's own 20 fps, not camera.fps.
   EXPECT_EQ(times[3] - times[0], absl::Milliseconds(150));
   EXPECT_EQ((*source)->Next().status().code(), absl::StatusCode::kOutOfRange);
+}
+
+// As a folder does: the frame due now, not the one after it (which would
+// cost a frame and a wait).
+TEST(FrameSourceTest, AVideoSkipsToTheFrameDueNowWhenThePilotIsBehind) {
+  const std::string path = WriteVideo(6, 2);  // A frame every 500 ms.
+  auto source = OpenFrameSource("file:" + path, 10);
+  ASSERT_TRUE(source.ok()) << source.status();
+  absl::SleepFor(absl::Milliseconds(750));  // Halfway through frame 1.
+  const absl::Time asked = absl::Now();
+  auto late = (*source)->Next();
+  ASSERT_TRUE(late.ok()) << late.status();
+  EXPECT_GE((*source)->skipped(), 1);
+  EXPECT_EQ(late->index, (*source)->skipped());
+  EXPECT_LE(late->time, asked) << "waited for a later frame";
+  int rest = 0;
+  while ((*source)->Next().ok()) ++rest;
+  EXPECT_EQ(rest + 1 + (*source)->skipped(), 6);
+}
+
+// Every frame up to the end (or the first error).
+std::vector<CapturedFrame> ReadAll(client::FrameSource& source) {
+  std::vector<CapturedFrame> frames;
+  for (absl::StatusOr<CapturedFrame> f; (f = source.Next()).ok();) {
+    frames.push_back(std::move(*f));
+  }
+  return frames;
+}
+
+// Re-processing (diverlink-batch): however late the reader, every frame
+// comes, stamped as real time would have stamped it.
+TEST(FrameSourceTest, AFolderAsFastAsReadGivesEveryFrameAtItsOwnSpacing) {
+  const std::string dir = testing::MakeTempDir();
+  for (int i = 0; i < 30; ++i) {
+    ASSERT_TRUE(cv::imwrite(absl::StrCat(dir, "/", i, ".png"),
+                            cv::Mat(8, 8, CV_8UC3, cv::Scalar(i))));
+  }
+  auto source = OpenFrameSource("dir:" + dir, 100, Pacing::kAsFastAsRead);
+  ASSERT_TRUE(source.ok()) << source.status();
+  EXPECT_EQ((*source)->frame_count(), 30);
+  absl::SleepFor(absl::Milliseconds(120));  // Real time would skip twelve.
+  const std::vector<CapturedFrame> frames = ReadAll(**source);
+  ASSERT_EQ(frames.size(), 30u);
+  EXPECT_EQ((*source)->skipped(), 0);
+  for (int i = 0; i < 30; ++i) {
+    EXPECT_EQ(frames[i].index, i);
+    EXPECT_EQ(frames[i].bgr.at<cv::Vec3b>(0, 0)[0], i);
+    // i / fps in floating point: within a microsecond of i * 10 ms.
+    EXPECT_LT(absl::AbsDuration(frames[i].time - frames[0].time -
+                                absl::Milliseconds(10 * i)),
+              absl::Microseconds(1));
+  }
+}
+
+TEST(FrameSourceTest, AVideoAsFastAsReadGivesEveryFrameWithTheFilesTimes) {
+  const std::string path = WriteVideo(12);
+  auto source = OpenFrameSource("file:" + path, 10, Pacing::kAsFastAsRead);
+  ASSERT_TRUE(source.ok()) << source.status();
+  EXPECT_EQ((*source)->frame_count(), 12);
+  absl::SleepFor(absl::Milliseconds(300));  // Real time would skip six.
+  const std::vector<CapturedFrame> frames = ReadAll(**source);
+  ASSERT_EQ(frames.size(), 12u);
+  EXPECT_EQ((*source)->skipped(), 0);
+  for (int i = 0; i < 12; ++i) {
+    EXPECT_EQ(frames[i].index, i);
+    // The file's own 20 fps, not camera.fps.
+    EXPECT_EQ(frames[i].time - frames[0].time, absl::Milliseconds(50 * i));
+  }
 }
 
 TEST(SnapshotterTest, SavesTheStreamedJpegWhileSnappingAtMostOncePerInterval) {

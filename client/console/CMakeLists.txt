@@ -14,7 +14,7 @@ target_link_libraries(diverlink_console_record PUBLIC diverlink_api_proto ${Open
 
 add_executable(diverlink-console main.cc)
 target_link_libraries(diverlink-console PRIVATE diverlink_console_view diverlink_console_record
-                      diverlink_client diverlink_connection_flags diverlink_common
+                      diverlink_client diverlink_connection_flags diverlink_common diverlink_health_proto
                       absl::flags absl::flags_parse absl::flags_usage absl::strings
                       absl::str_format diverlink_warnings)
 install(TARGETS diverlink-console RUNTIME DESTINATION bin)

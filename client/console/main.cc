@@ -8,6 +8,7 @@
 //   diverlink-console [--server=HOST:PORT] reset SESSION
 //   diverlink-console [--server=HOST:PORT] set-hold SESSION FRAMES
 //   diverlink-console [--server=HOST:PORT] close SESSION
+//   diverlink-console [--server=HOST:PORT] health
 //
 // `watch` refreshes a screen in place when standard output is a terminal,
 // and prints one line per result otherwise (or one JSON object per result
@@ -35,6 +36,7 @@
 #include "common/proto_time.h"
 #include "diverlink/v1/diverlink.grpc.pb.h"
 #include "google/protobuf/util/json_util.h"
+#include "grpc/health/v1/health.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 
 ABSL_FLAG(std::string, server, "127.0.0.1:50051",
@@ -91,6 +93,7 @@ absl::Status List(v1::DiverLink::Stub& stub) {
 
 absl::Status Watch(v1::DiverLink::Stub& stub, const std::string& id) {
   grpc::ClientContext context;
+  client::RouteToSession(context, id);
   v1::WatchSessionRequest request;
   request.set_name(Name(id));
   std::unique_ptr<VideoRecorder> recorder;
@@ -171,6 +174,7 @@ absl::Status Watch(v1::DiverLink::Stub& stub, const std::string& id) {
 
 absl::Status Reset(v1::DiverLink::Stub& stub, const std::string& id) {
   grpc::ClientContext context;
+  client::RouteToSession(context, id);
   v1::ResetSessionRequest request;
   request.set_name(Name(id));
   v1::Session session;
@@ -192,6 +196,7 @@ absl::Status SetHold(v1::DiverLink::Stub& stub, const std::string& id,
         frames_text, "\""));
   }
   grpc::ClientContext context;
+  client::RouteToSession(context, id);
   v1::UpdateSessionRequest request;
   request.mutable_session()->set_name(Name(id));
   request.mutable_session()->mutable_decoder_config()->set_hold_frames(
@@ -210,6 +215,7 @@ absl::Status SetHold(v1::DiverLink::Stub& stub, const std::string& id,
 
 absl::Status Close(v1::DiverLink::Stub& stub, const std::string& id) {
   grpc::ClientContext context;
+  client::RouteToSession(context, id);
   v1::CloseSessionRequest request;
   request.set_name(Name(id));
   google::protobuf::Empty empty;
@@ -221,11 +227,34 @@ absl::Status Close(v1::DiverLink::Stub& stub, const std::string& id) {
   return absl::OkStatus();
 }
 
+// Exit status 0 when the server reports SERVING, for container health
+// checks and scripts.
+absl::Status Health(const std::shared_ptr<grpc::Channel>& channel) {
+  auto stub = grpc::health::v1::Health::NewStub(channel);
+  grpc::ClientContext context;
+  context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(5)));
+  grpc::health::v1::HealthCheckRequest request;
+  request.set_service("diverlink.v1.DiverLink");
+  grpc::health::v1::HealthCheckResponse response;
+  if (absl::Status s = FromGrpc(stub->Check(&context, request, &response));
+      !s.ok()) {
+    return s;
+  }
+  const std::string status =
+      grpc::health::v1::HealthCheckResponse::ServingStatus_Name(
+          response.status());
+  std::printf("%s\n", status.c_str());
+  if (response.status() != grpc::health::v1::HealthCheckResponse::SERVING) {
+    return absl::UnavailableError(absl::StrCat("the server is ", status));
+  }
+  return absl::OkStatus();
+}
+
 absl::Status Run(const std::vector<char*>& args) {
   const std::string usage =
       "usage: diverlink-console [--server=ADDR] list | watch SESSION [--json] "
       "[--record=FILE] "
-      "| reset SESSION | set-hold SESSION FRAMES | close SESSION";
+      "| reset SESSION | set-hold SESSION FRAMES | close SESSION | health";
   if (args.size() < 2) return absl::InvalidArgumentError(usage);
   const std::string command = args[1];
   client::ConnectionOptions connection;
@@ -235,6 +264,7 @@ absl::Status Run(const std::vector<char*>& args) {
   if (!channel.ok()) return channel.status();
   auto stub = v1::DiverLink::NewStub(*channel);
   if (command == "list" && args.size() == 2) return List(*stub);
+  if (command == "health" && args.size() == 2) return Health(*channel);
   if (command == "watch" && args.size() == 3) return Watch(*stub, args[2]);
   if (command == "reset" && args.size() == 3) return Reset(*stub, args[2]);
   if (command == "close" && args.size() == 3) return Close(*stub, args[2]);
@@ -250,7 +280,7 @@ absl::Status Run(const std::vector<char*>& args) {
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "The topside operator's view of diverlinkd's sessions: list, watch, "
-      "reset, set-hold, close.");
+      "reset, set-hold, close; health checks the server.");
   const std::vector<char*> args = absl::ParseCommandLine(argc, argv);
   const absl::Status status = diverlink::console::Run(args);
   if (!status.ok()) {

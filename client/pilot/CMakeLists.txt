@@ -21,14 +21,13 @@ target_link_libraries(diverlink_pilot_config
   PUBLIC diverlink_pilot_config_proto absl::statusor
   PRIVATE diverlink_common absl::strings diverlink_warnings)
 
-# The runtime: frame sources, the session link, the live runner and the
-# closed loop over the sim.
-add_library(diverlink_pilot STATIC
-  frame_source.cc session_link.cc pilot.cc sim_world.cc closed_loop.cc)
+# The runtime: the session link, the live runner and the closed loop over
+# the sim.
+add_library(diverlink_pilot STATIC session_link.cc pilot.cc sim_world.cc closed_loop.cc)
 target_include_directories(diverlink_pilot PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_pilot
-  PUBLIC diverlink_pilot_control diverlink_pilot_config diverlink_client diverlink_sim
-         ${OpenCV_LIBS} absl::synchronization
+  PUBLIC diverlink_pilot_control diverlink_pilot_config diverlink_client diverlink_frame_source
+         diverlink_results_log diverlink_sim ${OpenCV_LIBS} absl::synchronization
   PRIVATE diverlink_common absl::strings absl::str_format diverlink_warnings)
 
 # The robot links: UDP JSON always, ROS 1 when built with it.

@@ -164,7 +164,7 @@ absl::StatusOr<ClosedLoopReport> RunClosedLoop(const PilotConfig& config,
     const double t = i / world.fps();
     run_ticks(t);
     sim::FrameTruth truth;
-    const CapturedFrame captured = world.Capture(i, &truth);
+    const client::CapturedFrame captured = world.Capture(i, &truth);
     EncodeFrame(captured.bgr, config.camera(), static_cast<uint64_t>(i) + 1,
                 captured.time, scratch, frame);
     absl::StatusOr<v1::FrameResult> result = session.Send(frame);
@@ -191,6 +191,13 @@ absl::StatusOr<ClosedLoopReport> RunClosedLoop(const PilotConfig& config,
     }
     if (result.ok()) {
       unreachable = 0;
+      if (options.results != nullptr) {
+        if (absl::Status s =
+                options.results->Write(options.recording, i, *result);
+            !s.ok()) {
+          return s;
+        }
+      }
       pending.push_back({t + absl::ToDoubleSeconds(options.latency), *result});
     } else if (++unreachable > 50 && !session.connected()) {
       return absl::UnavailableError(

@@ -19,6 +19,7 @@
 #include "client/pilot/pilot.h"
 #include "client/pilot/session_link.h"
 #include "client/pilot/sim_world.h"
+#include "client/results_log.h"
 
 namespace diverlink::pilot {
 
@@ -29,6 +30,10 @@ struct ClosedLoopOptions {
   // Frames before this time count towards the framing figures (the
   // following phase); 0: all frames.
   double follow_until_s = 0;
+  // Where each result goes as it comes back, under `recording` (the camera
+  // source); null: nowhere.
+  client::ResultsLog* results = nullptr;
+  std::string recording;
 };
 
 // One control tick.

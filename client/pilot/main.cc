@@ -6,6 +6,7 @@
 //
 //   diverlink-pilot [--config=FILE] [--server=HOST:PORT] [--camera=SOURCE]
 //                   [--link=TARGET] [--session_id=ID] [--log=FILE]
+//                   [--results=FILE]
 //   diverlink-pilot --link=sim --report_dir=DIR
 //                   --camera=sim:config/scenarios/follow-s-curve.textproto
 //   (the last: a closed-loop run over the sim)
@@ -24,14 +25,16 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "client/connection_flags.h"
+#include "client/frame_source.h"
 #include "client/pilot/closed_loop.h"
 #include "client/pilot/config.h"
 #include "client/pilot/controller.h"
-#include "client/pilot/frame_source.h"
 #include "client/pilot/pilot.h"
 #include "client/pilot/session_link.h"
 #include "client/pilot/sim_world.h"
 #include "client/pilot/udp_aqua_link.h"
+#include "client/results_log.h"
+#include "common/json.h"
 #include "common/proto_time.h"
 #include "grpcpp/grpcpp.h"
 #ifdef DIVERLINK_HAVE_ROS
@@ -54,6 +57,9 @@ ABSL_FLAG(double, follow_until_s, 0,
           "sim: cameras only: frames before this time count towards the "
           "framing figures (0: until the diver stops to sign, or all).");
 ABSL_FLAG(bool, quiet, false, "Log to the file only, not standard error.");
+ABSL_FLAG(std::string, results, "",
+          "Write every result as a JSON line to this file (replaced), as "
+          "diverlink-batch does: client/results_log.h.");
 
 namespace diverlink::pilot {
 namespace {
@@ -83,20 +89,6 @@ absl::StatusOr<std::unique_ptr<AquaLink>> OpenLink(const std::string& target) {
       "link \"", target, "\": expected none, udp:HOST:PORT or ros:TOPIC"));
 }
 
-v1::OpenSession OpenRequest(const PilotConfig& config) {
-  v1::OpenSession open;
-  open.set_session_id(config.server().session_id());
-  open.mutable_robot()->set_robot_id(config.server().robot_id());
-  v1::CameraInfo* camera = open.mutable_robot()->mutable_camera();
-  camera->set_camera_id(config.camera().source());
-  camera->set_width(config.camera().width());
-  camera->set_height(config.camera().height());
-  camera->set_fps(config.camera().fps());
-  *open.mutable_pipelines() = config.server().pipelines();
-  *open.mutable_decoder() = config.server().decoder();
-  return open;
-}
-
 absl::Status Run() {
   absl::StatusOr<PilotConfig> loaded =
       absl::GetFlag(FLAGS_config).empty()
@@ -118,6 +110,12 @@ absl::Status Run() {
 
   auto log = PilotLog::Open(config.log_path(), absl::GetFlag(FLAGS_quiet));
   if (!log.ok()) return log.status();
+  std::unique_ptr<client::ResultsLog> results;
+  if (const std::string path = absl::GetFlag(FLAGS_results); !path.empty()) {
+    auto created = client::ResultsLog::Create(path);
+    if (!created.ok()) return created.status();
+    results = std::move(*created);
+  }
   auto controller = Controller::Create(config, log->get());
   if (!controller.ok()) return controller.status();
 
@@ -126,21 +124,14 @@ absl::Status Run() {
   policy.max = FromProto(config.server().reconnect_max());
   PilotLog& events = **log;
   Controller& brain = **controller;
-  client::ConnectionOptions connection;
-  connection.address = config.server().address();
-  connection.tls_ca_file = config.server().tls_ca_file();
-  connection.tls_cert_file = config.server().tls_cert_file();
-  connection.tls_key_file = config.server().tls_key_file();
-  connection.tls_server_name = config.server().tls_server_name();
-  connection.token_file = config.server().token_file();
-  auto channel =
-      client::OpenChannel(client::WithConnectionFlags(std::move(connection)));
+  auto channel = client::OpenChannel(
+      client::WithConnectionFlags(ConnectionFor(config.server())));
   if (!channel.ok()) return channel.status();
   // Guards the controller: the control thread ticks it while the capture
   // thread feeds it results and these callbacks tell it of the link.
   absl::Mutex brain_mu;
   SessionLink session(
-      *channel, OpenRequest(config), policy,
+      *channel, OpenRequestFor(config), policy,
       [&events, &brain, &brain_mu](const v1::SessionOpened& opened) {
         {
           absl::MutexLock lock(&brain_mu);
@@ -169,6 +160,8 @@ absl::Status Run() {
     if (!world.ok()) return world.status();
     ClosedLoopOptions options;
     options.follow_until_s = absl::GetFlag(FLAGS_follow_until_s);
+    options.results = results.get();
+    options.recording = source;
     for (const sim::Swimmer& s : scenario->swimmer()) {
       if (options.follow_until_s == 0 && s.has_signs()) {
         options.follow_until_s = s.signs().after_s();
@@ -185,14 +178,14 @@ absl::Status Run() {
     return absl::OkStatus();
   }
 
-  auto frames = OpenFrameSource(source, config.camera().fps());
+  auto frames = client::OpenFrameSource(source, config.camera().fps());
   if (!frames.ok()) return frames.status();
   auto link = OpenLink(config.link().target());
   if (!link.ok()) return link.status();
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
   auto summary = RunLive(config, **frames, session, brain, brain_mu, **link,
-                         events, stop_requested);
+                         events, results.get(), stop_requested);
   if (!summary.ok()) return summary.status();
   std::printf("%s\n", LiveSummaryText(*summary).c_str());
   return absl::OkStatus();

@@ -10,6 +10,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/time/clock.h"
+#include "common/json.h"
 #include "common/proto_time.h"
 #include "opencv2/imgcodecs.hpp"
 #include "opencv2/imgproc.hpp"
@@ -22,30 +23,6 @@ std::string TimeText(absl::Time t) {
 }
 
 }  // namespace
-
-std::string JsonString(absl::string_view text) {
-  std::string out = "\"";
-  for (char c : text) {
-    switch (c) {
-      case '"':
-        out += "\\\"";
-        break;
-      case '\\':
-        out += "\\\\";
-        break;
-      case '\n':
-        out += "\\n";
-        break;
-      default:
-        if (static_cast<unsigned char>(c) < 0x20) {
-          out += absl::StrFormat("\\u%04x", c);
-        } else {
-          out += c;
-        }
-    }
-  }
-  return out + "\"";
-}
 
 void EncodeFrame(const cv::Mat& image, const CameraConfig& camera,
                  uint64_t sequence, absl::Time capture_time,
@@ -156,9 +133,11 @@ bool Snapshotter::Offer(const Activity& activity, double interval_s,
 }
 
 absl::StatusOr<LiveSummary> RunLive(const PilotConfig& config,
-                                    FrameSource& source, SessionLink& session,
+                                    client::FrameSource& source,
+                                    SessionLink& session,
                                     Controller& controller, absl::Mutex& mu,
                                     AquaLink& link, PilotLog& log,
+                                    client::ResultsLog* results,
                                     const std::atomic<bool>& stop) {
   std::atomic<bool> done{false};
   const absl::Duration period = absl::Seconds(1.0 / config.control_rate_hz());
@@ -201,8 +180,9 @@ absl::StatusOr<LiveSummary> RunLive(const PilotConfig& config,
   absl::Status outcome;
   LiveSummary summary;
   absl::Duration server_time;
+  bool results_ok = true;
   while (!stop.load()) {
-    absl::StatusOr<CapturedFrame> captured = source.Next();
+    absl::StatusOr<client::CapturedFrame> captured = source.Next();
     if (absl::IsOutOfRange(captured.status())) break;
     if (absl::IsDataLoss(captured.status())) {
       log.Failure(absl::Now(), "frame_skipped", captured.status());
@@ -218,6 +198,15 @@ absl::StatusOr<LiveSummary> RunLive(const PilotConfig& config,
     absl::StatusOr<v1::FrameResult> result = session.Send(frame);
     if (!result.ok()) continue;  // The link reports drops; the watchdog hovers.
     ++summary.results;
+    if (results != nullptr && results_ok) {
+      if (absl::Status s = results->Write(config.camera().source(),
+                                          captured->index, *result);
+          !s.ok()) {
+        // The robot flies on; the file is what failed. Said once.
+        log.Failure(absl::Now(), "results_error", s);
+        results_ok = false;
+      }
+    }
     summary.with_diver += result->divers_size() > 0;
     server_time += FromProto(result->timings().total());
     if (result->has_instruction())

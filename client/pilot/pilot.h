@@ -17,15 +17,15 @@
 #include <vector>
 
 #include "absl/status/status.h"
-#include "absl/strings/string_view.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "client/frame_source.h"
 #include "client/pilot/aqua_link.h"
 #include "client/pilot/controller.h"
 #include "client/pilot/executor.h"
-#include "client/pilot/frame_source.h"
 #include "client/pilot/pilot_config.pb.h"
 #include "client/pilot/session_link.h"
+#include "client/results_log.h"
 #include "diverlink/v1/diverlink.pb.h"
 
 namespace diverlink::pilot {
@@ -67,9 +67,6 @@ class PilotLog : public InstructionExecutor::Listener {
   bool quiet_;
 };
 
-// A JSON string literal.
-std::string JsonString(absl::string_view text);
-
 // Saves the frames of SNAP activities into the config's directory, at most
 // one per interval. Not thread-safe.
 class Snapshotter {
@@ -103,13 +100,15 @@ struct LiveSummary {
 // `stop` is set: this thread captures and streams, a second one ticks the
 // controller at the control rate and sends each command on `link`.
 // `controller_mu` guards `controller` between the two (the session link's
-// callbacks must take it too). Returns the source's error when it fails
-// for good.
+// callbacks must take it too). Each result also goes to `results` when
+// given, under the camera source's name and the frame's index in it.
+// Returns the source's error when it fails for good.
 absl::StatusOr<LiveSummary> RunLive(const PilotConfig& config,
-                                    FrameSource& source, SessionLink& session,
+                                    client::FrameSource& source,
+                                    SessionLink& session,
                                     Controller& controller,
                                     absl::Mutex& controller_mu, AquaLink& link,
-                                    PilotLog& log,
+                                    PilotLog& log, client::ResultsLog* results,
                                     const std::atomic<bool>& stop);
 
 // The summary as one line of text.

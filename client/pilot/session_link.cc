@@ -75,4 +75,29 @@ absl::Status SessionLink::Close() {
   return s;
 }
 
+v1::OpenSession OpenRequestFor(const PilotConfig& config) {
+  v1::OpenSession open;
+  open.set_session_id(config.server().session_id());
+  open.mutable_robot()->set_robot_id(config.server().robot_id());
+  v1::CameraInfo* camera = open.mutable_robot()->mutable_camera();
+  camera->set_camera_id(config.camera().source());
+  camera->set_width(config.camera().width());
+  camera->set_height(config.camera().height());
+  camera->set_fps(config.camera().fps());
+  *open.mutable_pipelines() = config.server().pipelines();
+  *open.mutable_decoder() = config.server().decoder();
+  return open;
+}
+
+client::ConnectionOptions ConnectionFor(const ServerLink& server) {
+  client::ConnectionOptions connection;
+  connection.address = server.address();
+  connection.tls_ca_file = server.tls_ca_file();
+  connection.tls_cert_file = server.tls_cert_file();
+  connection.tls_key_file = server.tls_key_file();
+  connection.tls_server_name = server.tls_server_name();
+  connection.token_file = server.token_file();
+  return connection;
+}
+
 }  // namespace diverlink::pilot

@@ -17,6 +17,8 @@
 
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "client/connection.h"
+#include "client/pilot/pilot_config.pb.h"
 #include "client/session_stream.h"
 #include "diverlink/v1/diverlink.grpc.pb.h"
 
@@ -68,6 +70,13 @@ class SessionLink {
   absl::Time next_attempt_ = absl::InfinitePast();
   int opens_ = 0;
 };
+
+// The session `config` asks for: its id, robot and camera, the pipelines
+// and decoder settings.
+v1::OpenSession OpenRequestFor(const PilotConfig& config);
+
+// How to reach `server` (address, TLS, token), before any flags.
+client::ConnectionOptions ConnectionFor(const ServerLink& server);
 
 }  // namespace diverlink::pilot
 

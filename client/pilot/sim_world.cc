@@ -42,8 +42,9 @@ absl::Time SimWorld::FrameTime(int frame) const {
   return epoch_ + absl::Seconds(frame / simulation_.fps());
 }
 
-CapturedFrame SimWorld::Capture(int frame, sim::FrameTruth* truth) {
-  CapturedFrame f;
+client::CapturedFrame SimWorld::Capture(int frame, sim::FrameTruth* truth) {
+  client::CapturedFrame f;
+  f.index = frame;
   f.bgr = renderer_.Render(simulation_.At(frame, aqua_.camera()), frame, truth);
   f.time = FrameTime(frame);
   return f;

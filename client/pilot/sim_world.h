@@ -14,8 +14,8 @@
 
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "client/frame_source.h"
 #include "client/pilot/aqua_link.h"
-#include "client/pilot/frame_source.h"
 #include "sim/aqua.h"
 #include "sim/renderer.h"
 #include "sim/simulation.h"
@@ -36,7 +36,7 @@ class SimWorld : public AquaLink {
   absl::Time FrameTime(int frame) const;
 
   // Renders `frame` from where the robot is now; fills `truth` if given.
-  CapturedFrame Capture(int frame, sim::FrameTruth* truth);
+  client::CapturedFrame Capture(int frame, sim::FrameTruth* truth);
 
   // Latches the controls; Advance moves the robot under them.
   absl::Status Send(const AquaCommand& command) override;

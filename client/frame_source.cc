@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 
-#include "client/pilot/frame_source.h"
+#include "client/frame_source.h"
 
 #include <algorithm>
 #include <cctype>
@@ -16,7 +16,7 @@
 #include "opencv2/imgcodecs.hpp"
 #include "opencv2/videoio.hpp"
 
-namespace diverlink::pilot {
+namespace diverlink::client {
 namespace {
 
 namespace fs = std::filesystem;
@@ -36,27 +36,33 @@ std::optional<unsigned long long> NumberIn(const std::string& stem) {
 
 class DirectorySource : public FrameSource {
  public:
-  DirectorySource(std::vector<std::string> files, double fps)
-      : files_(std::move(files)), fps_(fps), start_(absl::Now()) {}
+  DirectorySource(std::vector<std::string> files, double fps, Pacing pacing)
+      : files_(std::move(files)),
+        fps_(fps),
+        pacing_(pacing),
+        start_(absl::Now()) {}
 
   absl::StatusOr<CapturedFrame> Next() override {
-    // Behind (the link or server slower than the camera): on to the frame
-    // due now.
-    const auto due_now = static_cast<size_t>(
-        std::max(0.0, absl::ToDoubleSeconds(absl::Now() - start_) * fps_));
-    if (due_now > next_) {
-      const size_t to = std::min(due_now, files_.size());
-      skipped_ += static_cast<int64_t>(to - next_);
-      next_ = to;
+    if (pacing_ == Pacing::kRealTime) {
+      // Behind (the link or server slower than the camera): on to the frame
+      // due now.
+      const auto due_now = static_cast<size_t>(
+          std::max(0.0, absl::ToDoubleSeconds(absl::Now() - start_) * fps_));
+      if (due_now > next_) {
+        const size_t to = std::min(due_now, files_.size());
+        skipped_ += static_cast<int64_t>(to - next_);
+        next_ = to;
+      }
     }
     if (next_ >= files_.size()) {
       return absl::OutOfRangeError("end of the image folder");
     }
     const size_t i = next_++;
     CapturedFrame f;
+    f.index = static_cast<int64_t>(i);
     f.time = start_ + absl::Seconds(static_cast<double>(i) / fps_);
     // Played in real time, as the camera would have delivered them.
-    absl::SleepFor(f.time - absl::Now());
+    if (pacing_ == Pacing::kRealTime) absl::SleepFor(f.time - absl::Now());
     f.bgr = cv::imread(files_[i], cv::IMREAD_COLOR);
     if (f.bgr.empty()) {
       return absl::DataLossError(
@@ -66,10 +72,14 @@ class DirectorySource : public FrameSource {
   }
 
   int64_t skipped() const override { return skipped_; }
+  std::optional<int64_t> frame_count() const override {
+    return static_cast<int64_t>(files_.size());
+  }
 
  private:
   std::vector<std::string> files_;
   double fps_;
+  Pacing pacing_;
   absl::Time start_;
   size_t next_ = 0;
   int64_t skipped_ = 0;
@@ -77,33 +87,43 @@ class DirectorySource : public FrameSource {
 
 class CaptureSource : public FrameSource {
  public:
+  // `pacing` applies to a file only.
   CaptureSource(std::unique_ptr<cv::VideoCapture> capture, std::string name,
-                bool file)
+                bool file, Pacing pacing)
       : capture_(std::move(capture)),
         name_(std::move(name)),
         file_(file),
+        real_time_(file && pacing == Pacing::kRealTime),
         start_(absl::Now()) {}
 
   absl::StatusOr<CapturedFrame> Next() override {
     CapturedFrame f;
-    if (file_) {
-      // Behind: skip what is already past, decoding nothing.
+    if (real_time_) {
+      // Behind: on to the frame due now, decoding nothing. The position is
+      // the time of the frame last read (0 before the first), so the next
+      // one is a frame later, and it is stale once the one after it is due.
       const double now_ms = absl::ToDoubleMilliseconds(absl::Now() - start_);
-      while (capture_->get(cv::CAP_PROP_POS_MSEC) + frame_ms_ < now_ms &&
-             capture_->grab()) {
+      auto next_ms = [this] {
+        return next_index_ == 0
+                   ? 0.0
+                   : capture_->get(cv::CAP_PROP_POS_MSEC) + frame_ms_;
+      };
+      while (next_ms() + frame_ms_ <= now_ms && capture_->grab()) {
         ++skipped_;
+        ++next_index_;
       }
     }
     if (!capture_->read(f.bgr) || f.bgr.empty()) {
       if (file_) return absl::OutOfRangeError("end of " + name_);
       return absl::UnavailableError(name_ + " delivered no frame");
     }
-    // A file's frames keep their own spacing and play in real time; a
-    // camera's are stamped now.
+    f.index = next_index_++;
+    // A file's frames keep their own spacing (and play in real time when
+    // asked to); a camera's are stamped now.
     if (file_) {
       f.time =
           start_ + absl::Milliseconds(capture_->get(cv::CAP_PROP_POS_MSEC));
-      absl::SleepFor(f.time - absl::Now());
+      if (real_time_) absl::SleepFor(f.time - absl::Now());
     } else {
       f.time = absl::Now();
     }
@@ -111,17 +131,25 @@ class CaptureSource : public FrameSource {
   }
 
   int64_t skipped() const override { return skipped_; }
+  std::optional<int64_t> frame_count() const override {
+    // A container without a frame count in its header reports 0 (or less).
+    const double count = capture_->get(cv::CAP_PROP_FRAME_COUNT);
+    if (!file_ || !(count >= 1)) return std::nullopt;
+    return static_cast<int64_t>(count);
+  }
 
  private:
   std::unique_ptr<cv::VideoCapture> capture_;
   std::string name_;
   bool file_;
+  bool real_time_;
   absl::Time start_;
   // One frame's spacing in the file (25 fps when it does not say).
   double frame_ms_ = 1000.0 / (capture_->get(cv::CAP_PROP_FPS) > 0
                                    ? capture_->get(cv::CAP_PROP_FPS)
                                    : 25.0);
   int64_t skipped_ = 0;
+  int64_t next_index_ = 0;
 };
 
 }  // namespace
@@ -169,11 +197,11 @@ absl::StatusOr<std::vector<std::string>> ListImages(const std::string& dir) {
 }
 
 absl::StatusOr<std::unique_ptr<FrameSource>> OpenFrameSource(
-    const std::string& source, double fps) {
+    const std::string& source, double fps, Pacing pacing) {
   if (absl::StartsWith(source, "dir:")) {
     auto files = ListImages(source.substr(4));
     if (!files.ok()) return files.status();
-    return std::make_unique<DirectorySource>(std::move(*files), fps);
+    return std::make_unique<DirectorySource>(std::move(*files), fps, pacing);
   }
   auto capture = std::make_unique<cv::VideoCapture>();
   if (absl::StartsWith(source, "device:")) {
@@ -187,18 +215,19 @@ absl::StatusOr<std::unique_ptr<FrameSource>> OpenFrameSource(
           absl::StrCat("cannot open camera /dev/video", index));
     }
     return std::make_unique<CaptureSource>(
-        std::move(capture), absl::StrCat("/dev/video", index), false);
+        std::move(capture), absl::StrCat("/dev/video", index), false, pacing);
   }
   if (absl::StartsWith(source, "file:")) {
     const std::string path = source.substr(5);
     if (!fs::is_regular_file(path) || !capture->open(path)) {
       return absl::NotFoundError(absl::StrCat("cannot open video ", path));
     }
-    return std::make_unique<CaptureSource>(std::move(capture), path, true);
+    return std::make_unique<CaptureSource>(std::move(capture), path, true,
+                                           pacing);
   }
   return absl::InvalidArgumentError(
       absl::StrCat("camera source \"", source,
                    "\": expected device:N, file:PATH or dir:PATH"));
 }
 
-}  // namespace diverlink::pilot
+}  // namespace diverlink::client
