@@ -48,6 +48,10 @@ add_executable(watch_bench watch_bench.cc)
 target_link_libraries(watch_bench PRIVATE diverlink_server diverlink_common benchmark::benchmark
                       diverlink_warnings)
 
+# Reading marker cards.
+add_executable(marker_bench marker_bench.cc)
+target_link_libraries(marker_bench PRIVATE diverlink_perception benchmark::benchmark diverlink_warnings)
+
 # What recording and rendering metrics cost.
 add_executable(metrics_bench metrics_bench.cc)
 target_link_libraries(metrics_bench PRIVATE diverlink_server diverlink_common benchmark::benchmark

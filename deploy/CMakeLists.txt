@@ -2,7 +2,8 @@
 # The install layout (`cmake --install build [--prefix P]`; docs/deploy.md):
 #   P/bin/                          the programs
 #   CONF/diverlinkd.textproto,      the server's and the pilot's config, the
-#   CONF/pilot.textproto, grammar/  grammars (CONF: /etc/diverlink for
+#   CONF/pilot.textproto, grammar/, the grammars and the marker card deck
+#   markers/                        (CONF: /etc/diverlink for
 #                                   P=/usr, else P/etc/diverlink)
 #   P/share/diverlink/models/       the shipped models (also built in)
 #   P/share/diverlink/scenarios/    the sim's episodes
@@ -29,7 +30,8 @@ install(CODE "
            DESTINATION \"\$ENV{DESTDIR}\${CONF_DIR}\")
     endif()
   endforeach()
-  file(INSTALL \"${PROJECT_SOURCE_DIR}/config/grammar\" DESTINATION \"\$ENV{DESTDIR}\${CONF_DIR}\")
+  file(INSTALL \"${PROJECT_SOURCE_DIR}/config/grammar\" \"${PROJECT_SOURCE_DIR}/config/markers\"
+       DESTINATION \"\$ENV{DESTDIR}\${CONF_DIR}\")
   foreach(unit diverlinkd diverlink-pilot)
     configure_file(\"${CMAKE_CURRENT_SOURCE_DIR}/systemd/\${unit}.service.in\"
                    \"${CMAKE_CURRENT_BINARY_DIR}/\${unit}.service\" @ONLY)

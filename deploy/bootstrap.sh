@@ -17,12 +17,12 @@ set -euo pipefail
 build=(
   build-essential cmake pkg-config git ca-certificates
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
-  libopencv-dev libeigen3-dev libabsl-dev libssl-dev libcpp-httplib-dev
+  libopencv-dev libopencv-contrib-dev libeigen3-dev libabsl-dev libssl-dev libcpp-httplib-dev
 )
 runtime=(
   ca-certificates libgrpc++1.51 libprotobuf32 libabsl20220623 libssl3
   libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406
-  libopencv-videoio406 libopencv-dnn406 libcpp-httplib0.11
+  libopencv-videoio406 libopencv-dnn406 libopencv-contrib406 libcpp-httplib0.11
 )
 dev=(
   "${build[@]}"

@@ -2,7 +2,7 @@
 # Evaluation tools: diverlink-eval (the MDPM tracker's, the diver
 # detector's and the gesture pipeline's accuracy on synthetic and real
 # frames; see README.md).
-add_library(diverlink_eval STATIC diver_eval.cc gesture_eval.cc mdpm_eval.cc mdpm_figure.cc mdpm_metrics.cc)
+add_library(diverlink_eval STATIC diver_eval.cc gesture_eval.cc marker_eval.cc mdpm_eval.cc mdpm_figure.cc mdpm_metrics.cc)
 target_include_directories(diverlink_eval PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_eval
   PUBLIC diverlink_perception diverlink_sim diverlink_fsm ${OpenCV_LIBS}
@@ -18,4 +18,9 @@ if(DIVERLINK_BUILD_TESTS)
   target_link_libraries(mdpm_metrics_test PRIVATE diverlink_eval GTest::gtest_main
                         diverlink_warnings)
   gtest_discover_tests(mdpm_metrics_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+  # A one-cell run of `diverlink-eval markers` (stand-in hand pipelines).
+  add_executable(marker_eval_test marker_eval_test.cc)
+  target_link_libraries(marker_eval_test PRIVATE diverlink_eval GTest::gtest_main
+                        diverlink_warnings)
+  gtest_discover_tests(marker_eval_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 endif()

@@ -14,6 +14,9 @@
 //                  region:   [--gesture_model=FILE] [--hand_colours=...]
 //                  detector: [--gesture_detector=FILE]
 //   diverlink-eval gestures [--pipeline=...] --real=../shared/data/real
+//   diverlink-eval markers --split=val|test [--episodes_per_cell=4]
+//                  [--frames=40] [--out_dir=DIR] [--gesture_model=FILE]
+//                  [--hand_colours=...] [--gesture_detector=FILE]
 //
 // See eval/README.md, docs/mdpm.md, docs/detectors.md and docs/gestures.md.
 
@@ -28,6 +31,7 @@
 #include "absl/strings/str_split.h"
 #include "eval/diver_eval.h"
 #include "eval/gesture_eval.h"
+#include "eval/marker_eval.h"
 #include "eval/mdpm_eval.h"
 #include "opencv2/core/utility.hpp"
 #include "perception/builtin_models.h"
@@ -41,9 +45,11 @@ ABSL_FLAG(std::string, split, "",
 ABSL_FLAG(int, episodes_per_case, 8,
           "mdpm: episodes per case and per negative kind.");
 ABSL_FLAG(int, frames, 0,
-          "Frames per episode (0: the command's default, mdpm 90, diver 10).");
+          "Frames per episode (0: the command's default, mdpm 90, diver 10, "
+          "gestures 60, markers 40).");
 ABSL_FLAG(std::string, out_dir, "",
-          "mdpm: write the trajectory figures here (none when empty).");
+          "mdpm: write the trajectory figures here; markers: markers.csv "
+          "(none when empty).");
 ABSL_FLAG(bool, compare, false,
           "mdpm: also print every candidate feature rule (val only).");
 ABSL_FLAG(std::string, model, "models/diver-compact/model.textproto",
@@ -66,6 +72,8 @@ ABSL_FLAG(std::string, gesture_detector, "",
           "gestures, --pipeline=detector: the detector's description "
           "(detector_model.proto, gesture class names); empty: the built-in "
           "gesture-detector.");
+ABSL_FLAG(int, episodes_per_cell, 4,
+          "markers: episodes per (water preset, distance) cell.");
 ABSL_FLAG(int, hold_frames, 10,
           "gestures: the decoder's hold for the instruction videos.");
 
@@ -75,6 +83,18 @@ int Fail(const absl::Status& status) {
   std::fprintf(stderr, "diverlink-eval: %s\n",
                std::string(status.message()).c_str());
   return 1;
+}
+
+// --split and --frames (when set) into a synthetic evaluation's options.
+template <typename Options>
+absl::Status ReadSplitAndFrames(Options& options) {
+  auto split = diverlink::sim::SplitFromName(absl::GetFlag(FLAGS_split));
+  if (!split.ok()) return split.status();
+  options.split = *split;
+  if (absl::GetFlag(FLAGS_frames) > 0) {
+    options.frames = absl::GetFlag(FLAGS_frames);
+  }
+  return absl::OkStatus();
 }
 
 int Mdpm() {
@@ -112,14 +132,10 @@ int Diver() {
         diverlink::eval::RunRealDiverEval(model, real, stdout);
     return s.ok() ? 0 : Fail(s);
   }
-  auto split = diverlink::sim::SplitFromName(absl::GetFlag(FLAGS_split));
-  if (!split.ok()) return Fail(split.status());
   diverlink::eval::DiverEvalOptions options;
   options.model = model;
-  options.split = *split;
+  if (absl::Status s = ReadSplitAndFrames(options); !s.ok()) return Fail(s);
   options.episodes = absl::GetFlag(FLAGS_episodes);
-  if (absl::GetFlag(FLAGS_frames) > 0)
-    options.frames = absl::GetFlag(FLAGS_frames);
   const absl::Status s = diverlink::eval::RunDiverEval(options, stdout);
   return s.ok() ? 0 : Fail(s);
 }
@@ -186,16 +202,27 @@ int Gestures() {
         diverlink::eval::RunRealGestureEval(real, *make, stdout);
     return s.ok() ? 0 : Fail(s);
   }
-  auto split = diverlink::sim::SplitFromName(absl::GetFlag(FLAGS_split));
-  if (!split.ok()) return Fail(split.status());
   diverlink::eval::GestureEvalOptions options;
-  options.split = *split;
+  if (absl::Status s = ReadSplitAndFrames(options); !s.ok()) return Fail(s);
   options.episodes = absl::GetFlag(FLAGS_episodes);
-  if (absl::GetFlag(FLAGS_frames) > 0)
-    options.frames = absl::GetFlag(FLAGS_frames);
   options.hold_frames = absl::GetFlag(FLAGS_hold_frames);
   const absl::Status s =
       diverlink::eval::RunGestureEval(options, *make, stdout);
+  return s.ok() ? 0 : Fail(s);
+}
+
+// Cards against both hand pipelines on the same scenes.
+int Markers() {
+  auto region = RegionRecognizers();
+  if (!region.ok()) return Fail(region.status());
+  auto detector = DetectorRecognizers();
+  if (!detector.ok()) return Fail(detector.status());
+  diverlink::eval::MarkerEvalOptions options;
+  if (absl::Status s = ReadSplitAndFrames(options); !s.ok()) return Fail(s);
+  options.episodes = absl::GetFlag(FLAGS_episodes_per_cell);
+  options.out_dir = absl::GetFlag(FLAGS_out_dir);
+  const absl::Status s =
+      diverlink::eval::RunMarkerEval(options, *region, *detector, stdout);
   return s.ok() ? 0 : Fail(s);
 }
 
@@ -206,7 +233,8 @@ int main(int argc, char** argv) {
       "diverlink-eval mdpm --split=val|test [--episodes_per_case=N] "
       "[--frames=N] [--out_dir=DIR] [--compare] | mdpm --real=DIR: accuracy "
       "of the MDPM diver tracker; diver ...: of a box diver detector; "
-      "gestures ...: of the gesture pipeline (see the file's comment).");
+      "gestures ...: of the gesture pipeline; markers ...: marker cards vs "
+      "hands (see the file's comment).");
   std::vector<char*> args = absl::ParseCommandLine(argc, argv);
   // One core, as the timings in docs/mdpm.md are stated.
   cv::setNumThreads(1);
@@ -214,8 +242,9 @@ int main(int argc, char** argv) {
   if (command == "mdpm") return Mdpm();
   if (command == "diver") return Diver();
   if (command == "gestures") return Gestures();
+  if (command == "markers") return Markers();
   std::fprintf(stderr,
-               "diverlink-eval: give a command: mdpm, diver or gestures "
-               "(--help)\n");
+               "diverlink-eval: give a command: mdpm, diver, gestures or "
+               "markers (--help)\n");
   return 2;
 }

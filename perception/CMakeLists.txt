@@ -1,9 +1,12 @@
 # SPDX-License-Identifier: Apache-2.0
 # Perception algorithms on camera frames (no gRPC): image decoding, diver
-# detectors (MDPM, ONNX networks through OpenCV DNN), the box tracker and
-# hand-gesture recognition.
+# detectors (MDPM, ONNX networks through OpenCV DNN), the box tracker,
+# hand-gesture recognition and marker cards read as gestures.
 diverlink_proto_library(diverlink_detector_model_proto PROTOS perception/detector_model.proto
   PROTO_ROOT ${PROJECT_SOURCE_DIR})
+diverlink_proto_library(diverlink_marker_deck_proto PROTOS perception/marker_deck.proto
+  PROTO_ROOT ${PROJECT_SOURCE_DIR})
+target_link_libraries(diverlink_marker_deck_proto PUBLIC diverlink_grammar_proto)
 
 # Compile the shipped models into the library (builtin_models.h).
 set(DIVER_COMPACT_DIR ${PROJECT_SOURCE_DIR}/models/diver-compact)
@@ -29,10 +32,17 @@ configure_file(builtin_contour_bank.cc.in ${CMAKE_CURRENT_BINARY_DIR}/builtin_co
 set_source_files_properties(${CMAKE_CURRENT_BINARY_DIR}/builtin_contour_bank.cc
                             PROPERTIES COMPILE_OPTIONS -Wno-overlength-strings)
 
+# The built-in marker card deck (markers.h).
+set(DEFAULT_MARKER_DECK_FILE ${PROJECT_SOURCE_DIR}/config/markers/default.textproto)
+file(READ ${DEFAULT_MARKER_DECK_FILE} DEFAULT_MARKER_DECK)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${DEFAULT_MARKER_DECK_FILE})
+configure_file(builtin_marker_deck.cc.in ${CMAKE_CURRENT_BINARY_DIR}/builtin_marker_deck.cc @ONLY)
+
 add_library(diverlink_perception STATIC
   image_decoder.cc mdpm.cc mdpm_detector.cc box_tracker.cc detector_outputs.cc onnx_detector.cc onnx_network.cc onnx_classifier.cc
   gesture_recognizer.cc hand_regions.cc region_gesture_recognizer.cc detector_gesture_recognizer.cc
-  ${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc ${CMAKE_CURRENT_BINARY_DIR}/builtin_contour_bank.cc)
+  markers.cc ${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc ${CMAKE_CURRENT_BINARY_DIR}/builtin_contour_bank.cc
+  ${CMAKE_CURRENT_BINARY_DIR}/builtin_marker_deck.cc)
 target_include_directories(diverlink_perception PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(diverlink_perception PUBLIC diverlink_detector_model_proto diverlink_fsm ${OpenCV_LIBS} Eigen3::Eigen absl::status absl::statusor absl::strings absl::time
+target_link_libraries(diverlink_perception PUBLIC diverlink_detector_model_proto diverlink_marker_deck_proto diverlink_fsm ${OpenCV_LIBS} Eigen3::Eigen absl::status absl::statusor absl::strings absl::time
   PRIVATE diverlink_common diverlink_warnings)

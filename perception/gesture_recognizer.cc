@@ -36,7 +36,7 @@ std::vector<HandDetection> AssignSides(std::vector<HandCandidate> candidates,
     }
   }
   auto detection = [](const HandCandidate& c, HandSide side) {
-    return HandDetection{c.box, c.gesture, side, c.confidence};
+    return HandDetection{c.box, c.gesture, side, c.confidence, std::nullopt};
   };
   if (second == nullptr) {
     // The diver's left hand is on the image's right.

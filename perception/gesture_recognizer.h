@@ -30,6 +30,8 @@ struct HandDetection {
   fsm::Gesture gesture = fsm::Gesture::kZero;
   HandSide side = HandSide::kLeft;
   float confidence = 0;  // In [0, 1].
+  // Set when the hand was read from a marker card (markers.h).
+  std::optional<int> marker_id;
 };
 
 class GestureRecognizer {

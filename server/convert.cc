@@ -90,4 +90,32 @@ grpc::Status ToGrpc(const absl::Status& status) {
                       std::string(status.message()));
 }
 
+void ToProto(const perception::DetectedMarker& marker,
+             const perception::MarkerCard& card, v1::MarkerDetection& out) {
+  out.set_marker_id(marker.id);
+  out.set_label(card.label());
+  for (const cv::Point2f& p : marker.corners) {
+    v1::Point2* corner = out.add_corners();
+    corner->set_x(p.x);
+    corner->set_y(p.y);
+  }
+  auto set = [](const cv::Vec3d& v, v1::Vector3& to) {
+    to.set_x(v[0]);
+    to.set_y(v[1]);
+    to.set_z(v[2]);
+  };
+  if (marker.position_m) set(*marker.position_m, *out.mutable_position_m());
+  if (marker.rotation) set(*marker.rotation, *out.mutable_rotation());
+}
+
+std::optional<perception::CameraIntrinsics> IntrinsicsOf(
+    const v1::CameraInfo& camera) {
+  if (!(camera.fx() > 0 && camera.fy() > 0 && camera.cx() > 0 &&
+        camera.cy() > 0)) {
+    return std::nullopt;
+  }
+  return perception::CameraIntrinsics{camera.fx(), camera.fy(), camera.cx(),
+                                      camera.cy()};
+}
+
 }  // namespace diverlink::server

@@ -17,6 +17,7 @@
 #include "google/protobuf/timestamp.pb.h"
 #include "grpcpp/support/status.h"
 #include "perception/image_decoder.h"
+#include "perception/markers.h"
 
 namespace diverlink::server {
 
@@ -40,6 +41,14 @@ void ToProto(const fsm::Instruction& in, const fsm::Grammar& grammar,
 absl::StatusOr<perception::EncodedImage> ToEncodedImage(const v1::Image& image);
 
 grpc::Status ToGrpc(const absl::Status& status);
+
+// A marker the session's card reader saw, with its card's label.
+void ToProto(const perception::DetectedMarker& marker,
+             const perception::MarkerCard& card, v1::MarkerDetection& out);
+
+// The camera's pinhole intrinsics, when the robot gave all four.
+std::optional<perception::CameraIntrinsics> IntrinsicsOf(
+    const v1::CameraInfo& camera);
 
 }  // namespace diverlink::server
 

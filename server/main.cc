@@ -80,6 +80,9 @@ ABSL_FLAG(std::string, metrics_listen, "",
           "picks a free one; empty: none.");
 ABSL_FLAG(std::string, log_format, "text",
           "\"text\", or \"json\" for one JSON object per log line.");
+ABSL_FLAG(std::string, marker_deck, "",
+          "Marker card deck (perception/marker_deck.proto) of sessions that "
+          "read cards; empty: the built-in deck.");
 ABSL_FLAG(std::string, port_file, "",
           "Write the first bound address's port to this file once serving (for "
           "scripts).");
@@ -151,6 +154,7 @@ absl::StatusOr<ServerOptions> OptionsFromFlags() {
   OverrideIfGiven(FLAGS_access_file, options.access_file);
   OverrideIfGiven(FLAGS_metrics_listen, options.metrics_listen);
   OverrideIfGiven(FLAGS_log_format, options.log_format);
+  OverrideIfGiven(FLAGS_marker_deck, options.marker_deck);
   return options;
 }
 

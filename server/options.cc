@@ -106,6 +106,8 @@ absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
   if (config.has_metrics_listen())
     options.metrics_listen = config.metrics_listen();
   if (config.has_log_format()) options.log_format = config.log_format();
+  if (config.has_marker_deck())
+    options.marker_deck = Resolve(dir, config.marker_deck());
   if (absl::Status s = ValidateOptions(options); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
   }

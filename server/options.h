@@ -61,6 +61,8 @@ struct ServerOptions {
   std::string metrics_listen;
   // "text" or "json".
   std::string log_format = "text";
+  // A marker_deck.proto file; empty: the built-in deck.
+  std::string marker_deck;
 };
 
 // Reads a config file over `options`: fields the file sets replace those in

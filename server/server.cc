@@ -175,6 +175,16 @@ absl::StatusOr<SessionDefaults> LoadSessionDefaults(
       });
   if (!gesture_detector.ok()) return gesture_detector.status();
   d.gesture_detector = *std::move(gesture_detector);
+
+  auto deck = options.marker_deck.empty()
+                  ? perception::MarkerCardDeck::Builtin()
+                  : perception::MarkerCardDeck::LoadFile(options.marker_deck);
+  if (!deck.ok()) {
+    return absl::Status(
+        deck.status().code(),
+        absl::StrCat("setting marker_deck: ", deck.status().message()));
+  }
+  d.marker_deck = *std::move(deck);
   return d;
 }
 

@@ -56,11 +56,12 @@ absl::Status CheckPipelines(const v1::PipelineConfig& p,
         detector ? "GESTURE_RECOGNIZER_DETECTOR, " : "",
         "GESTURE_RECOGNIZER_NONE or send client_token"));
   }
-  if (p.marker_mode() == v1::MARKER_MODE_MARKERS_ONLY ||
-      p.marker_mode() == v1::MARKER_MODE_BOTH) {
+  if ((p.marker_mode() == v1::MARKER_MODE_MARKERS_ONLY ||
+       p.marker_mode() == v1::MARKER_MODE_BOTH) &&
+      !defaults.marker_deck) {
     return absl::UnimplementedError(
         absl::StrCat("marker mode ", v1::MarkerMode_Name(p.marker_mode()),
-                     " is not available in this server"));
+                     ": this server has no marker deck"));
   }
   return absl::OkStatus();
 }
@@ -256,10 +257,30 @@ absl::StatusOr<std::shared_ptr<Session>> Session::Create(
     default:
       break;
   }
-  return std::shared_ptr<Session>(
+  // Cards instead of hands, or before them (markers.h's PreferMarkers).
+  const v1::MarkerMode marker_mode =
+      EffectivePipelines(open.pipelines(), defaults).marker_mode();
+  std::unique_ptr<perception::MarkerGestureRecognizer> cards;
+  const perception::MarkerGestureRecognizer* card_reader = nullptr;
+  if (marker_mode == v1::MARKER_MODE_MARKERS_ONLY ||
+      marker_mode == v1::MARKER_MODE_BOTH) {
+    cards = std::make_unique<perception::MarkerGestureRecognizer>(
+        defaults.marker_deck, IntrinsicsOf(open.robot().camera()));
+    card_reader = cards.get();
+    if (marker_mode == v1::MARKER_MODE_MARKERS_ONLY || !recognizer) {
+      recognizer = std::move(cards);
+    } else {
+      recognizer = std::make_unique<perception::PreferMarkers>(
+          std::move(cards), std::move(recognizer));
+    }
+  }
+  std::shared_ptr<Session> session(
       new Session(std::move(id), open, std::move(grammar_name),
                   std::move(grammar), options, std::move(detector),
                   std::move(recognizer), defaults, now, std::move(owner)));
+  absl::MutexLock lock(&session->mu_);
+  session->card_reader_ = card_reader;
+  return session;
 }
 
 Session::Session(
@@ -503,10 +524,20 @@ std::optional<fsm::GesturePair> Session::RecognizeGestures(
     SetBox(h.box, image.cols, image.rows, *out->mutable_box(),
            *out->mutable_normalized_box());
     out->set_confidence(h.confidence);
-    out->set_source(pipelines_.gesture_recognizer() ==
-                            v1::GESTURE_RECOGNIZER_DETECTOR
-                        ? v1::DETECTION_SOURCE_DETECTOR
-                        : v1::DETECTION_SOURCE_REGION_CNN);
+    if (h.marker_id) {
+      out->set_source(v1::DETECTION_SOURCE_MARKER);
+      out->set_marker_id(*h.marker_id);
+    } else {
+      out->set_source(pipelines_.gesture_recognizer() ==
+                              v1::GESTURE_RECOGNIZER_DETECTOR
+                          ? v1::DETECTION_SOURCE_DETECTOR
+                          : v1::DETECTION_SOURCE_REGION_CNN);
+    }
+  }
+  if (card_reader_ != nullptr) {
+    for (const perception::DetectedMarker& m : card_reader_->last_markers()) {
+      ToProto(m, *card_reader_->deck().Find(m.id), *result.add_markers());
+    }
   }
   return perception::TokenOf(*hands);
 }

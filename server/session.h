@@ -32,6 +32,7 @@
 #include "perception/gesture_recognizer.h"
 #include "perception/hand_regions.h"
 #include "perception/image_decoder.h"
+#include "perception/markers.h"
 #include "perception/onnx_detector.h"
 #include "perception/region_gesture_recognizer.h"
 #include "server/watch_queue.h"
@@ -70,6 +71,9 @@ struct SessionDefaults {
   // GESTURE_RECOGNIZER_DETECTOR are refused with UNIMPLEMENTED).
   std::shared_ptr<const perception::LoadedDetectorModel> gesture_detector;
   perception::DetectorGestureOptions gesture_detection;
+  // The card deck of marker modes (null: they are refused with
+  // UNIMPLEMENTED).
+  std::shared_ptr<const perception::MarkerCardDeck> marker_deck;
 };
 
 class Session {
@@ -173,6 +177,10 @@ class Session {
   // The gesture recognizer (null: the decoder sees client tokens only).
   std::unique_ptr<perception::GestureRecognizer> gesture_recognizer_
       ABSL_GUARDED_BY(mu_);
+  // The card reader inside gesture_recognizer_ (marker modes; null
+  // otherwise), for the result's marker detections.
+  const perception::MarkerGestureRecognizer* card_reader_ ABSL_GUARDED_BY(mu_) =
+      nullptr;
   std::optional<uint64_t> last_sequence_ ABSL_GUARDED_BY(mu_);
   absl::Time last_capture_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   absl::Time last_frame_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();

@@ -8,7 +8,7 @@ add_library(diverlink_sim STATIC
 target_include_directories(diverlink_sim PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_sim
   PUBLIC diverlink_sim_proto diverlink_fsm Eigen3::Eigen ${OpenCV_LIBS} absl::status absl::statusor
-  PRIVATE diverlink_common absl::strings absl::str_format diverlink_warnings)
+  PRIVATE diverlink_common diverlink_perception absl::strings absl::str_format diverlink_warnings)
 
 add_executable(diverlink-synth synth_main.cc)
 target_link_libraries(diverlink-synth PRIVATE diverlink_sim diverlink_perception absl::flags absl::flags_parse

@@ -2,9 +2,11 @@
 
 #include "sim/actors.h"
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <map>
 #include <vector>
 
 #include "opencv2/imgproc.hpp"
@@ -15,13 +17,23 @@ namespace {
 
 using Eigen::Vector3f;
 
+// Reflectance of a card's white board and of the marker's black ink (matte
+// laminated print; neither is perfectly white or black).
+constexpr float kCardWhite = 0.85f;
+constexpr float kCardBlack = 0.05f;
+// Where a signing diver's hands are: this far to the side of the body's
+// axis, and a card's centre this far up from the hip.
+constexpr float kHandLateral = 0.21f * 1.7f;
+constexpr float kCardHeight = 0.56f;
+
 enum class Owner : uint8_t {
   kDiver,
   kFlippers,
   kHand,
   kRobot,
   kFish,
-  kFlicker
+  kFlicker,
+  kCard
 };
 
 // What a label stands for.
@@ -30,12 +42,15 @@ struct LabelInfo {
   int index;  // Into the world's vector of that kind (divers for kHand).
   bool right_hand = false;
   fsm::Gesture gesture = fsm::Gesture::kZero;
+  int card = -1;  // kCard: into the diver's cards.
 };
 
 struct Primitive {
-  enum class Kind { kCapsule, kQuad, kHand } kind;
-  std::array<Vector3f, 4> p;  // Capsule: p[0], p[1]; quad: all; hand: p[0].
-  float r0 = 0, r1 = 0;       // Capsule radii; hand: palm width (m).
+  enum class Kind { kCapsule, kQuad, kHand, kCard } kind;
+  // Capsule: p[0], p[1]; quad: all; hand: p[0]; card: the board's corners,
+  // its face's top-left, top-right, bottom-right, bottom-left.
+  std::array<Vector3f, 4> p;
+  float r0 = 0, r1 = 0;  // Capsule radii; hand: palm width (m).
   cv::Vec3f albedo;
   uint8_t label = 0;
   int diver = -1;  // Whose extent it counts in.
@@ -44,6 +59,9 @@ struct Primitive {
   bool right_hand = false;
   bool glove = false;
   float roll = 0, yaw = 0;
+  // Cards: the marker's cells and its share of the board's side.
+  cv::Mat pattern = cv::Mat();
+  float marker_fraction = 0;
   float depth = 0;  // Distance from the camera, for ordering.
 };
 
@@ -104,6 +122,15 @@ class SceneBuilder {
     out_.push_back(p);
   }
 
+  void Card(const std::array<Vector3f, 4>& corners, const cv::Mat& pattern,
+            float marker_fraction, uint8_t label, int diver) {
+    Primitive p{Primitive::Kind::kCard,     corners, 0,    0,
+                cv::Vec3f::all(kCardWhite), label,   diver};
+    p.pattern = pattern;
+    p.marker_fraction = marker_fraction;
+    out_.push_back(p);
+  }
+
   std::vector<Primitive>& primitives() { return out_; }
 
  private:
@@ -118,6 +145,50 @@ std::array<Vector3f, 4> Fin(const Vector3f& ankle, const Vector3f& dir,
   return {ankle - 0.08f * side, ankle + 0.08f * side,
           ankle + length * dir + 0.13f * side,
           ankle + length * dir - 0.13f * side};
+}
+
+// The corners of a card of side `size` centred at `centre` facing along
+// `facing` (towards the camera) with `up` its upright edge: top-left,
+// top-right, bottom-right, bottom-left as seen from the front. `yaw` turns
+// it about its vertical axis, `roll` in its plane.
+std::array<Vector3f, 4> CardCorners(const Vector3f& centre,
+                                    const Vector3f& facing, const Vector3f& up,
+                                    float size, float yaw, float roll) {
+  const Eigen::AngleAxisf turn(yaw, up);
+  const Vector3f n = turn * facing;
+  // Seen from the front, the viewer's right is up x facing.
+  Vector3f right = turn * up.cross(facing);
+  Vector3f top = up;
+  const Eigen::AngleAxisf tilt(roll, n);
+  right = tilt * right;
+  top = tilt * top;
+  const float h = 0.5f * size;
+  return {centre - h * right + h * top, centre + h * right + h * top,
+          centre + h * right - h * top, centre - h * right - h * top};
+}
+
+// Card mode: the boards the diver holds up in front of the chest (a pair
+// card in both hands, a one-hand card in each); AddDiver draws the arms
+// holding them.
+void AddCards(const Diver& d, int index, const BodyFrame& b, SceneBuilder& s) {
+  // Towards the camera (the belly side) and up along the body.
+  const Vector3f facing = -b.up;
+  const Vector3f up = b.forward;
+  const float fraction = d.marker_size_m / d.card_size_m;
+  for (size_t c = 0; c < d.cards.size(); ++c) {
+    const HeldCard& card = d.cards[c];
+    const uint8_t label = s.NewLabel(
+        {Owner::kCard, index, false, fsm::Gesture::kZero, static_cast<int>(c)});
+    const float lateral =
+        card.hold == HeldCard::Hold::kBoth
+            ? 0.0f
+            : kHandLateral * (card.hold == HeldCard::Hold::kRight ? 1 : -1);
+    // A little nearer the camera than the fists, so it covers them.
+    const Vector3f centre = b.At(kCardHeight, lateral, -0.33f);
+    s.Card(CardCorners(centre, facing, up, d.card_size_m,
+                       d.hand_yaw + card.turn, d.hand_roll),
+           card.pattern, fraction, label, index);
+  }
 }
 
 void AddDiver(const Diver& d, int index, double time_s, SceneBuilder& s) {
@@ -140,13 +211,29 @@ void AddDiver(const Diver& d, int index, double time_s, SceneBuilder& s) {
             0.045f, cv::Vec3f(0.12f, 0.12f, 0.12f), body, index);
 
   // Arms.
+  const bool cards = d.card_mode && !d.cards.empty();
+  if (cards) AddCards(d, index, b, s);
   for (int side : {-1, 1}) {
     const float sx = 0.21f * static_cast<float>(side);
     const Vector3f shoulder = b.At(0.45f, sx, 0);
     const bool right = side > 0;
     const std::optional<fsm::Gesture>& g =
         right ? d.right_gesture : d.left_gesture;
-    if (signing && g) {
+    if (cards) {
+      // A pair card is gripped at its side edges, a one-hand card from
+      // below; the fists are skin (or glove) capsules behind the board.
+      const bool pair = d.cards[0].hold == HeldCard::Hold::kBoth;
+      const float half = 0.5f * d.card_size_m;
+      const float grip_x =
+          pair ? static_cast<float>(side) * (half + 0.015f) : sx * 1.7f;
+      const float grip_f = pair ? kCardHeight - 0.02f : kCardHeight - half;
+      const Vector3f elbow = b.At(0.2f, sx * 1.5f, -0.18f);
+      const Vector3f wrist = b.At(grip_f - 0.06f, grip_x, -0.28f);
+      s.Capsule(shoulder, elbow, 0.055f, 0.05f, look.suit, body, index);
+      s.Capsule(elbow, wrist, 0.05f, 0.04f, look.suit, body, index);
+      s.Capsule(wrist, b.At(grip_f + 0.02f, grip_x, -0.31f), 0.035f, 0.03f,
+                look.gloves ? look.glove : look.skin, body, index);
+    } else if (signing && g) {
       // Upper arm down and forward, forearm up: the hand in front of the
       // chest, towards the camera (-up is the belly side).
       const Vector3f elbow = b.At(0.2f, sx * 1.5f, -0.18f);
@@ -258,6 +345,32 @@ void AddFlicker(const Flicker& f, int index, double time_s,
          -1);
 }
 
+// Whether a card face with its marker at `corners` (pixels) and `pixels`
+// of its board visible could be read: the whole square in the frame, its
+// sides at least kMinVisibleMarkerSidePx, and at least 60 % of the board's
+// projected area unoccluded (the board is `board_ratio` squared times the
+// square's area).
+bool CardReadable(const std::array<cv::Point2f, 4>& corners, int pixels,
+                  float board_ratio, const Intrinsics& k) {
+  for (const cv::Point2f& c : corners) {
+    if (c.x < 0 || c.y < 0 || c.x > static_cast<float>(k.width - 1) ||
+        c.y > static_cast<float>(k.height - 1)) {
+      return false;
+    }
+  }
+  float side = 0, area = 0;
+  for (int i = 0; i < 4; ++i) {
+    const cv::Point2f& a = corners[i];
+    const cv::Point2f& b = corners[(i + 1) % 4];
+    side = side == 0 ? static_cast<float>(cv::norm(b - a))
+                     : std::min(side, static_cast<float>(cv::norm(b - a)));
+    area += a.x * b.y - b.x * a.y;
+  }
+  const float board_area = 0.5f * std::abs(area) * board_ratio * board_ratio;
+  return side >= kMinVisibleMarkerSidePx &&
+         static_cast<float>(pixels) >= 0.6f * board_area;
+}
+
 // Draws the primitives far to near; records each diver's projected extent.
 class Painter {
  public:
@@ -276,7 +389,16 @@ class Painter {
       case Primitive::Kind::kHand:
         DrawOneHand(p, extent);
         break;
+      case Primitive::Kind::kCard:
+        DrawCard(p, extent);
+        break;
     }
+  }
+
+  // The marker squares of the card faces drawn so far, by label (OpenCV
+  // pixel coordinates); a card seen from its back has none.
+  const std::map<uint8_t, std::array<cv::Point2f, 4>>& card_faces() const {
+    return card_faces_;
   }
 
  private:
@@ -385,11 +507,113 @@ class Painter {
     if (box.area() > 0) Grow(extent, cv::Rect2f(box));
   }
 
+  // A card: its board warped into the frame by the homography of its four
+  // projected corners, from a texture of about two texels a pixel so that
+  // bilinear sampling anti-aliases the marker's cells as a lens would.
+  void DrawCard(const Primitive& p, cv::Rect2f* extent) {
+    // OpenCV's pixel coordinates have pixel centres on integers; Project's
+    // have them at +0.5 (the renderer's rays go through x + 0.5).
+    std::array<cv::Point2f, 4> dst;
+    for (int i = 0; i < 4; ++i) {
+      const auto q = Project(k_, pose_, p.p[i]);
+      if (!q) return;
+      dst[i] = *q - cv::Point2f(0.5f, 0.5f);
+    }
+    const Vector3f centre = 0.25f * (p.p[0] + p.p[1] + p.p[2] + p.p[3]);
+    // The face's normal (corners run clockwise seen from the front).
+    const Vector3f normal =
+        (p.p[3] - p.p[0]).cross(p.p[1] - p.p[0]).normalized();
+    const bool face = normal.dot(pose_.position - centre) > 0;
+    const cv::Rect roi =
+        cv::boundingRect(std::vector<cv::Point2f>(dst.begin(), dst.end())) &
+        cv::Rect(0, 0, radiance_.cols, radiance_.rows);
+    if (roi.area() == 0) return;
+    float side_px = 0;
+    for (int i = 0; i < 4; ++i) {
+      side_px = std::max(
+          side_px, static_cast<float>(cv::norm(dst[i] - dst[(i + 1) % 4])));
+    }
+    const int cells = std::max(1, p.pattern.cols);
+    const int texel_per_cell = std::clamp(
+        static_cast<int>(std::ceil(2.0f * side_px * p.marker_fraction /
+                                   static_cast<float>(cells))),
+        2, 32);
+    const int marker_px = cells * texel_per_cell;
+    const int board_px = std::max(
+        marker_px,
+        static_cast<int>(std::lround(static_cast<float>(marker_px) /
+                                     std::max(p.marker_fraction, 1e-3f))));
+    // Reflectance 0-1 of the board, white, with the marker on its face.
+    cv::Mat texture(board_px, board_px, CV_32FC1, cv::Scalar(1));
+    const int offset = (board_px - marker_px) / 2;
+    if (face && !p.pattern.empty()) {
+      cv::Mat cells_f;
+      p.pattern.convertTo(cells_f, CV_32F, 1.0 / 255);
+      cv::resize(cells_f,
+                 texture(cv::Rect(offset, offset, marker_px, marker_px)),
+                 cv::Size(marker_px, marker_px), 0, 0, cv::INTER_NEAREST);
+    }
+    const float edge = static_cast<float>(board_px) - 0.5f;
+    const std::array<cv::Point2f, 4> src = {
+        cv::Point2f(-0.5f, -0.5f), cv::Point2f(edge, -0.5f),
+        cv::Point2f(edge, edge), cv::Point2f(-0.5f, edge)};
+    cv::Mat h = cv::getPerspectiveTransform(src.data(), dst.data());
+    const cv::Mat shift =
+        (cv::Mat_<double>(3, 3) << 1, 0, -roi.x, 0, 1, -roi.y, 0, 0, 1);
+    h = shift * h;
+    cv::Mat reflect, cover;
+    cv::warpPerspective(texture, reflect, h, roi.size(), cv::INTER_LINEAR,
+                        cv::BORDER_CONSTANT, cv::Scalar(0));
+    cv::warpPerspective(cv::Mat(board_px, board_px, CV_32FC1, cv::Scalar(1)),
+                        cover, h, roi.size(), cv::INTER_LINEAR,
+                        cv::BORDER_CONSTANT, cv::Scalar(0));
+    // Seen through the water at the card's distance; a vertical board gets
+    // less of the light from above than one facing up, its back (unlit
+    // side) less still.
+    const float shade = face ? 0.8f : 0.6f;
+    const float range = (centre - pose_.position).norm();
+    const cv::Vec3f white = SeenThroughWater(w_, p.albedo * shade, range);
+    const cv::Vec3f black =
+        SeenThroughWater(w_, cv::Vec3f::all(kCardBlack * shade), range);
+    for (int y = 0; y < roi.height; ++y) {
+      const float* r_row = reflect.ptr<float>(y);
+      const float* c_row = cover.ptr<float>(y);
+      auto* out = radiance_.ptr<cv::Vec3f>(roi.y + y) + roi.x;
+      uint8_t* lab = labels_.ptr<uint8_t>(roi.y + y) + roi.x;
+      for (int x = 0; x < roi.width; ++x) {
+        const float a = c_row[x];
+        if (a <= 0) continue;
+        // Reflectance relative to the coverage: edge texels are part board,
+        // part nothing.
+        const float t = std::clamp(r_row[x] / a, 0.0f, 1.0f);
+        const cv::Vec3f colour = black + t * (white - black);
+        out[x] = a * colour + (1 - a) * out[x];
+        if (a >= 0.5f) lab[x] = p.label;
+      }
+    }
+    Grow(extent, cv::Rect2f(roi));
+    if (!face) return;
+    // The marker's square: the middle `marker_fraction` of the board.
+    std::array<cv::Point2f, 4> marker;
+    const float lo = static_cast<float>(offset) - 0.5f;
+    const float hi = static_cast<float>(offset + marker_px) - 0.5f;
+    const std::array<cv::Point2f, 4> square = {
+        cv::Point2f(lo, lo), cv::Point2f(hi, lo), cv::Point2f(hi, hi),
+        cv::Point2f(lo, hi)};
+    std::vector<cv::Point2f> mapped;
+    cv::perspectiveTransform(
+        std::vector<cv::Point2f>(square.begin(), square.end()), mapped,
+        shift.inv() * h);
+    for (int i = 0; i < 4; ++i) marker[i] = mapped[i];
+    card_faces_[p.label] = marker;
+  }
+
   const Intrinsics& k_;
   const CameraPose& pose_;
   const Water& w_;
   cv::Mat& radiance_;
   cv::Mat& labels_;
+  std::map<uint8_t, std::array<cv::Point2f, 4>> card_faces_;
 };
 
 }  // namespace
@@ -501,6 +725,24 @@ void DrawActors(const WorldState& world, const Intrinsics& k,
       case Owner::kFlicker:
         truth->flickers.push_back({li.index, box, count[l]});
         break;
+      case Owner::kCard: {
+        DiverTruth& t = truth->divers[li.index];
+        if (box.area() > 0) t.box = t.box.area() > 0 ? (t.box | box) : box;
+        t.visible_pixels += count[l];
+        const auto face = painter.card_faces().find(static_cast<uint8_t>(l));
+        if (face == painter.card_faces().end()) break;  // Its back: no marker.
+        const Diver& d = world.divers[li.index];
+        CardTruth c;
+        c.diver_id = d.id;
+        c.marker_id = d.cards[li.card].marker_id;
+        c.hold = d.cards[li.card].hold;
+        c.corners = face->second;
+        c.visible_pixels = count[l];
+        c.visible = CardReadable(c.corners, count[l],
+                                 d.card_size_m / d.marker_size_m, k);
+        truth->cards.push_back(c);
+        break;
+      }
     }
   }
 }

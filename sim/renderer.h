@@ -13,6 +13,7 @@
 #ifndef DIVERLINK_SIM_RENDERER_H_
 #define DIVERLINK_SIM_RENDERER_H_
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -53,6 +54,25 @@ struct HandTruth {
   int visible_pixels = 0;
 };
 
+// A marker card's face as drawn (the card's back shows no marker and has no
+// truth).
+struct CardTruth {
+  int diver_id = 0;
+  int marker_id = 0;
+  HeldCard::Hold hold = HeldCard::Hold::kBoth;
+  // The marker's black square in the image, pixels: its own top-left,
+  // top-right, bottom-right, bottom-left (cv::aruco's corner order).
+  std::array<cv::Point2f, 4> corners;
+  int visible_pixels = 0;  // The card's pixels not occluded or outside.
+  // Readable in principle: all four corners in the frame, the square not
+  // too small (kMinVisibleMarkerSidePx) and not mostly hidden.
+  bool visible = false;
+};
+
+// The smallest marker side (pixels) a truth calls visible: about 1.5 px a
+// cell for a 36h11 tag (8 cells with its border), what detectors need.
+inline constexpr float kMinVisibleMarkerSidePx = 12.0f;
+
 struct ObjectTruth {
   int id = 0;
   cv::Rect box;
@@ -62,6 +82,7 @@ struct ObjectTruth {
 struct FrameTruth {
   std::vector<DiverTruth> divers;
   std::vector<HandTruth> hands;
+  std::vector<CardTruth> cards;
   std::vector<ObjectTruth> robots;
   std::vector<ObjectTruth> fish;
   std::vector<ObjectTruth> flickers;

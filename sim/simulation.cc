@@ -11,6 +11,8 @@
 #include "absl/strings/str_split.h"
 #include "common/textproto.h"
 #include "fsm/builtin_grammars.h"
+#include "opencv2/aruco.hpp"
+#include "perception/markers.h"
 
 namespace diverlink::sim {
 namespace {
@@ -25,6 +27,43 @@ std::optional<cv::Vec3f> GearColour(const std::string& name) {
   if (name == "yellow") return cv::Vec3f(0.05f, 0.75f, 0.85f);
   if (name == "white") return cv::Vec3f(0.85f, 0.85f, 0.85f);
   return std::nullopt;
+}
+
+// The built-in deck, parsed once.
+absl::StatusOr<std::shared_ptr<const perception::MarkerCardDeck>> Deck() {
+  static const auto* deck =
+      new absl::StatusOr<std::shared_ptr<const perception::MarkerCardDeck>>(
+          perception::MarkerCardDeck::Builtin());
+  return *deck;
+}
+
+// The deck's card showing `pair` (a pair card), or `gesture` (a one-hand
+// card), with its marker's cells.
+absl::StatusOr<HeldCard> FindCard(const perception::MarkerCardDeck& deck,
+                                  std::optional<fsm::GesturePair> pair,
+                                  fsm::Gesture gesture) {
+  for (const perception::MarkerCard& c : deck.proto().card()) {
+    const bool match =
+        pair ? c.has_pair() &&
+                   static_cast<int>(c.pair().left()) ==
+                       static_cast<int>(pair->left) &&
+                   static_cast<int>(c.pair().right()) ==
+                       static_cast<int>(pair->right)
+             : c.shows_case() == perception::MarkerCard::kGesture &&
+                   static_cast<int>(c.gesture()) == static_cast<int>(gesture);
+    if (!match) continue;
+    HeldCard card;
+    card.marker_id = c.id();
+    const int cells = deck.dictionary()->markerSize + 2;
+    cv::aruco::drawMarker(deck.dictionary(), c.id(), cells, card.pattern, 1);
+    return card;
+  }
+  return absl::NotFoundError(
+      absl::StrCat("the built-in marker deck has no ",
+                   pair ? "pair card for {" : "card for ",
+                   pair ? absl::StrCat(fsm::GestureName(pair->left), ",",
+                                       fsm::GestureName(pair->right), "}")
+                        : fsm::GestureName(gesture)));
 }
 
 }  // namespace
@@ -171,6 +210,12 @@ absl::StatusOr<Simulation> Simulation::Create(const Scenario& in) {
       script.push_back({name, pair, frame, frame + hold - 1});
       frame += hold + gap;
     }
+    auto cards = MakeCardPlan(si.cards(), si.card_size_m(), script);
+    if (!cards.ok()) {
+      return absl::Status(cards.status().code(),
+                          absl::StrCat("signer: ", cards.status().message()));
+    }
+    p.cards = *std::move(cards);
     s.scripts_.push_back(std::move(script));
     s.signers_.push_back(std::move(p));
   }
@@ -197,6 +242,13 @@ absl::StatusOr<Simulation> Simulation::Create(const Scenario& in) {
       script.push_back({name, pair, frame, frame + hold - 1});
       frame += hold + gap;
     }
+    auto cards = MakeCardPlan(signs.cards(), signs.card_size_m(), script);
+    if (!cards.ok()) {
+      return absl::Status(
+          cards.status().code(),
+          absl::StrCat("swimmer.signs: ", cards.status().message()));
+    }
+    p.cards = *std::move(cards);
     s.scripts_.push_back(std::move(script));
   }
   for (const RobotSpec& r : sc.robot()) {
@@ -290,6 +342,80 @@ bool Simulation::Sign(const std::vector<ScriptedToken>& script, int frame,
   return script.empty() || frame <= script.back().last_frame;
 }
 
+absl::StatusOr<Simulation::CardPlan> Simulation::MakeCardPlan(
+    const std::string& mode, float card_size_m,
+    const std::vector<ScriptedToken>& script) {
+  CardPlan plan;
+  if (mode.empty()) return plan;
+  if (mode != "pair" && mode != "hands") {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "cards: \"pair\", \"hands\" or empty, not \"", mode, "\""));
+  }
+  auto deck = Deck();
+  if (!deck.ok()) return deck.status();
+  plan.enabled = true;
+  plan.marker_size_m = (*deck)->proto().marker_size_m();
+  if (card_size_m < 0 ||
+      (card_size_m > 0 && card_size_m < plan.marker_size_m)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("card_size_m: ", card_size_m, " cannot hold the deck's ",
+                     plan.marker_size_m, " m marker"));
+  }
+  plan.card_size_m = card_size_m > 0 ? card_size_m : 1.4f * plan.marker_size_m;
+  for (const ScriptedToken& t : script) {
+    std::vector<HeldCard> cards;
+    if (mode == "pair") {
+      auto card = FindCard(**deck, t.pair, fsm::Gesture::kZero);
+      if (!card.ok()) return card.status();
+      cards.push_back(*std::move(card));
+    } else {
+      // The image's left first: the diver's right hand.
+      for (const auto& [gesture, hold] :
+           {std::make_pair(t.pair.right, HeldCard::Hold::kRight),
+            std::make_pair(t.pair.left, HeldCard::Hold::kLeft)}) {
+        auto card = FindCard(**deck, std::nullopt, gesture);
+        if (!card.ok()) return card.status();
+        card->hold = hold;
+        cards.push_back(*std::move(card));
+      }
+    }
+    plan.per_token.push_back(std::move(cards));
+  }
+  return plan;
+}
+
+void Simulation::ShowCards(const CardPlan& plan,
+                           const std::vector<ScriptedToken>& script, int frame,
+                           uint64_t seed, Diver& d) {
+  if (!plan.enabled || script.empty()) return;
+  d.card_mode = true;
+  d.card_size_m = plan.card_size_m;
+  d.marker_size_m = plan.marker_size_m;
+  d.cards.clear();
+  // The token held now, else the last one before (or the first).
+  size_t token = 0;
+  for (size_t i = 0; i < script.size(); ++i) {
+    if (frame >= script[i].first_frame) token = i;
+  }
+  if (!d.transition) {
+    d.cards = plan.per_token[token];
+    return;
+  }
+  // Sign left the hands empty: the cards are lowered with the arms.
+  if (!d.left_gesture) return;
+  // Else they are being swapped: turned away, the blank back towards the
+  // camera at 17-46 degrees off its axis, so that with the hands' yaw
+  // jitter (up to 0.3 rad) and a signer up to ~22 degrees off the camera's
+  // axis the face never shows (a grazing face would be a marker the truth
+  // of a transition frame does not list).
+  std::mt19937_64 rng(seed ^ 0x2545f4914f6cdd1dull);
+  std::uniform_real_distribution<float> u(0.3f, 0.8f);
+  const float away = static_cast<float>(M_PI) - u(rng);
+  const float sign = std::uniform_int_distribution<int>(0, 1)(rng) ? 1 : -1;
+  d.cards = plan.per_token[token];
+  for (HeldCard& c : d.cards) c.turn = sign * away;
+}
+
 WorldState Simulation::At(int frame, const CameraPose& camera) const {
   WorldState w;
   const double t = frame / scenario_.fps();
@@ -324,13 +450,18 @@ WorldState Simulation::At(int frame, const CameraPose& camera) const {
       d.kick_amplitude += ease * (0.08f - d.kick_amplitude);
       d.hip += Eigen::Vector3f(0.05f * std::sin(0.7f * tf), 0,
                                0.04f * std::sin(0.5f * tf + 1));
-      if (turned >= 1 &&
-          !Sign(scripts_[static_cast<size_t>(p.script)], frame, p.jitter,
-                scenario_.seed() * 37 + static_cast<uint64_t>(frame) * 11 + i,
-                d)) {
-        d.left_gesture.reset();  // Done signing: arms relaxed.
-        d.right_gesture.reset();
-        d.transition = false;
+      const std::vector<ScriptedToken>& script =
+          scripts_[static_cast<size_t>(p.script)];
+      const uint64_t seed =
+          scenario_.seed() * 37 + static_cast<uint64_t>(frame) * 11 + i;
+      if (turned >= 1) {
+        if (!Sign(script, frame, p.jitter, seed, d)) {
+          d.left_gesture.reset();  // Done signing: arms relaxed.
+          d.right_gesture.reset();
+          d.transition = false;
+        } else {
+          ShowCards(p.cards, script, frame, seed, d);
+        }
       }
     }
     w.divers.push_back(d);
@@ -342,8 +473,10 @@ WorldState Simulation::At(int frame, const CameraPose& camera) const {
     // Slow sway and hand jitter, deterministic in the frame.
     d.hip += Eigen::Vector3f(0.05f * std::sin(0.7f * tf), 0,
                              0.04f * std::sin(0.5f * tf + 1));
-    Sign(scripts_[i], frame, p.jitter,
-         scenario_.seed() * 31 + static_cast<uint64_t>(frame) * 7 + i, d);
+    const uint64_t seed =
+        scenario_.seed() * 31 + static_cast<uint64_t>(frame) * 7 + i;
+    Sign(scripts_[i], frame, p.jitter, seed, d);
+    ShowCards(p.cards, scripts_[i], frame, seed, d);
     w.divers.push_back(d);
   }
   for (size_t i = 0; i < robots_.size(); ++i) {

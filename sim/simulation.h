@@ -65,6 +65,24 @@ class Simulation {
   const CameraPose& camera() const { return camera_; }
 
  private:
+  // A signing diver's cards (card mode): the cards of each token of its
+  // script, the board and marker sizes.
+  struct CardPlan {
+    bool enabled = false;
+    float card_size_m = 0;
+    float marker_size_m = 0;
+    std::vector<std::vector<HeldCard>> per_token;
+  };
+  static absl::StatusOr<CardPlan> MakeCardPlan(
+      const std::string& mode, float card_size_m,
+      const std::vector<ScriptedToken>& script);
+  // Card mode at `frame`: the held token's cards, or between tokens the
+  // cards turned away (when Sign moved the hands through random shapes) or
+  // lowered (when it dropped them); `seed` draws the turn.
+  static void ShowCards(const CardPlan& plan,
+                        const std::vector<ScriptedToken>& script, int frame,
+                        uint64_t seed, Diver& d);
+
   struct SwimmerPlan {
     Diver diver;
     Eigen::Vector3f start;
@@ -79,6 +97,7 @@ class Simulation {
     float approach_m = 0;
     int script = -1;
     float jitter = 0.3f;
+    CardPlan cards;
   };
 
   // Position and heading of a swimmer after `seconds` of swimming.
@@ -92,6 +111,7 @@ class Simulation {
   struct SignerPlan {
     Diver diver;
     float jitter;
+    CardPlan cards;
   };
 
   Simulation() = default;

@@ -10,6 +10,7 @@
 //                   --out=FILE.png [--episodes=12]
 //   diverlink-synth realism [--real_dir=../shared/data/real] [--episodes=20]
 //   diverlink-synth contour-bank --out=FILE.yml
+//   diverlink-synth marker-deck --out=FILE.png [--deck=FILE] [--marker_px=N]
 //
 // Frames are written as DIR/NNNNNN.jpg (or .png with --png) with one line of
 // ground truth per frame in DIR/truth.jsonl (schema: docs/sim.md).
@@ -31,6 +32,7 @@
 #include "opencv2/imgproc.hpp"
 #include "opencv2/videoio.hpp"
 #include "perception/hand_regions.h"
+#include "perception/markers.h"
 #include "sim/dataset.h"
 #include "sim/hand.h"
 #include "sim/renderer.h"
@@ -57,6 +59,12 @@ ABSL_FLAG(bool, png, false, "Write PNG frames instead of JPEG.");
 ABSL_FLAG(
     std::string, video, "",
     "render: also write the frames as a video (MJPEG in .avi) to this file.");
+ABSL_FLAG(std::string, deck, "",
+          "marker-deck: the deck file (perception/marker_deck.proto); empty: "
+          "the built-in deck.");
+ABSL_FLAG(int, marker_px, 300,
+          "marker-deck: each marker's side on the sheet, pixels; print the "
+          "sheet so that a marker measures the deck's marker_size_m.");
 ABSL_FLAG(std::string, real_dir, "../shared/data/real",
           "realism: the folder of real frames to compare against (read only).");
 
@@ -346,15 +354,39 @@ int ContourBankFile() {
   return 0;
 }
 
+// The printable sheet of a marker card deck (docs/markers.md).
+int MarkerDeckSheet() {
+  const std::string out = absl::GetFlag(FLAGS_out);
+  if (out.empty()) {
+    return Fail(absl::InvalidArgumentError("marker-deck needs --out"));
+  }
+  const int marker_px = absl::GetFlag(FLAGS_marker_px);
+  if (marker_px < 40) {
+    return Fail(absl::InvalidArgumentError(
+        "--marker_px: at least 40, or the cards cannot be read back"));
+  }
+  const std::string path = absl::GetFlag(FLAGS_deck);
+  auto deck = path.empty() ? perception::MarkerCardDeck::Builtin()
+                           : perception::MarkerCardDeck::LoadFile(path);
+  if (!deck.ok()) return Fail(deck.status());
+  const cv::Mat sheet = perception::RenderDeckSheet(**deck, marker_px);
+  if (!cv::imwrite(out, sheet)) {
+    return Fail(absl::UnavailableError(absl::StrCat("cannot write ", out)));
+  }
+  std::printf("%d cards (%s) -> %s\n", (*deck)->proto().card_size(),
+              (*deck)->proto().dictionary().c_str(), out.c_str());
+  return 0;
+}
+
 }  // namespace
 }  // namespace diverlink::sim
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
-      "diverlink-synth render|dataset|contact-sheet|realism|contour-bank "
-      "[flags]: synthetic "
-      "underwater video with "
-      "ground truth.");
+      "diverlink-synth "
+      "render|dataset|contact-sheet|realism|contour-bank|marker-deck "
+      "[flags]: synthetic underwater video with ground truth, and the "
+      "printable marker card deck.");
   std::vector<char*> args = absl::ParseCommandLine(argc, argv);
   const std::string command = args.size() > 1 ? args[1] : "";
   if (command == "render") return diverlink::sim::Render();
@@ -362,8 +394,10 @@ int main(int argc, char** argv) {
   if (command == "contact-sheet") return diverlink::sim::ContactSheet();
   if (command == "realism") return diverlink::sim::Realism();
   if (command == "contour-bank") return diverlink::sim::ContourBankFile();
+  if (command == "marker-deck") return diverlink::sim::MarkerDeckSheet();
   std::fprintf(stderr,
                "diverlink-synth: give a command: render, dataset, "
-               "contact-sheet, realism or contour-bank (--help)\n");
+               "contact-sheet, realism, contour-bank or marker-deck "
+               "(--help)\n");
   return 2;
 }

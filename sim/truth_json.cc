@@ -59,6 +59,23 @@ std::string TruthJsonLine(int frame, double time_s, const std::string& image,
                       ",\"visible_pixels\":", v[i].visible_pixels, "}");
     }
   };
+  out += "],\"cards\":[";
+  for (size_t i = 0; i < truth.cards.size(); ++i) {
+    const CardTruth& c = truth.cards[i];
+    const char* hold = c.hold == HeldCard::Hold::kBoth   ? "both"
+                       : c.hold == HeldCard::Hold::kLeft ? "left"
+                                                         : "right";
+    absl::StrAppend(&out, i ? "," : "", "{\"diver\":", c.diver_id,
+                    ",\"id\":", c.marker_id, ",\"hand\":\"", hold,
+                    "\",\"corners\":[");
+    for (int k = 0; k < 4; ++k) {
+      absl::StrAppend(
+          &out, k ? "," : "",
+          absl::StrFormat("[%.2f,%.2f]", c.corners[k].x, c.corners[k].y));
+    }
+    absl::StrAppend(&out, "],\"visible_pixels\":", c.visible_pixels,
+                    ",\"visible\":", c.visible ? "true" : "false", "}");
+  }
   objects("robots", truth.robots);
   objects("fish", truth.fish);
   objects("flickers", truth.flickers);

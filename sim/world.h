@@ -64,6 +64,23 @@ struct DiverLook {
 // Suit and fin colours of the real footage: black, blue, yellow, white.
 DiverLook RandomDiverLook(uint64_t seed);
 
+// A fiducial-marker card held up to the camera (a signer's card mode,
+// docs/markers.md): a white board with the marker's black square in its
+// middle.
+struct HeldCard {
+  int marker_id = 0;
+  // The marker's cells, border included, one pixel per cell (CV_8UC1, 0 or
+  // 255): what cv::aruco::drawMarker gives at its natural size. Shared
+  // between frames, not copied.
+  cv::Mat pattern;
+  // Which of the diver's hands holds it: a pair card (a whole token) is
+  // held in both, in front of the chest; a one-hand card in that hand.
+  enum class Hold { kBoth, kLeft, kRight } hold = Hold::kBoth;
+  // Between tokens the card is turned away: its blank back, edge-on.
+  bool turned_away = false;
+  float turn = 0;  // Extra yaw of a turned-away card, radians.
+};
+
 struct Diver {
   int id = 0;
   Eigen::Vector3f hip = Eigen::Vector3f(0, 4, -1.5f);  // Hip centre, world.
@@ -79,6 +96,12 @@ struct Diver {
   float hand_roll = 0;      // Jitter of both hands' in-plane rotation.
   float hand_yaw = 0;       // Out-of-plane turn of the hands.
   bool transition = false;  // The hands are between two gestures.
+  // Card mode: the cards the hands hold up (they then show no gesture);
+  // empty with card_mode set: between tokens, arms relaxed.
+  bool card_mode = false;
+  std::vector<HeldCard> cards;
+  float card_size_m = 0.14f;    // The white board's side.
+  float marker_size_m = 0.10f;  // The marker's black square.
 };
 
 struct Robot {

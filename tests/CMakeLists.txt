@@ -156,3 +156,15 @@ add_test(NAME install_test
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/install_test.py
                  --repo=${PROJECT_SOURCE_DIR} --build=${PROJECT_BINARY_DIR})
 set_tests_properties(install_test PROPERTIES TIMEOUT 300)
+
+# Marker cards: the deck, the printable sheet read back, cards as hands, the
+# rule between cards and hands; then the six test instructions shown as
+# cards through a real server.
+diverlink_test(markers_test markers_test.cc diverlink_perception diverlink_test_support ${OpenCV_LIBS})
+add_dependencies(markers_test diverlink-synth)
+
+# The sim's marker cards against the marker decoder (issue 11).
+diverlink_test(sim_cards_test sim_cards_test.cc diverlink_sim diverlink_perception)
+diverlink_test(marker_session_test marker_session_test.cc diverlink_perception diverlink_client
+               diverlink_sim diverlink_test_support ${OpenCV_LIBS})
+add_dependencies(marker_session_test diverlinkd)

@@ -54,6 +54,7 @@ TEST(OptionsTest, ShippedExampleConfigHoldsTheBuiltInDefaults) {
   EXPECT_EQ(from_file.gesture_detector, defaults.gesture_detector);
   EXPECT_EQ(from_file.metrics_listen, defaults.metrics_listen);
   EXPECT_EQ(from_file.log_format, defaults.log_format);
+  EXPECT_EQ(from_file.marker_deck, defaults.marker_deck);
   EXPECT_TRUE(from_file.grammars.empty());
 }
 

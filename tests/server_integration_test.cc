@@ -507,10 +507,10 @@ TEST_F(ServerTest, OpenErrorsAreClear) {
   }
   {
     v1::OpenSession o;
-    o.mutable_pipelines()->set_marker_mode(v1::MARKER_MODE_MARKERS_ONLY);
-    cases.push_back({"unavailable pipeline", o,
-                     absl::StatusCode::kUnimplemented,
-                     "MARKER_MODE_MARKERS_ONLY"});
+    o.mutable_pipelines()->set_marker_mode(static_cast<v1::MarkerMode>(9));
+    cases.push_back({"unknown marker mode", o,
+                     absl::StatusCode::kInvalidArgument,
+                     "pipelines.marker_mode: unknown value 9"});
   }
   {
     v1::OpenSession o;

@@ -153,7 +153,8 @@ class InstallTest(unittest.TestCase):
             self.assertTrue(os.access(self.path("bin", program), os.X_OK),
                             program)
         for config in ("diverlinkd.textproto", "pilot.textproto",
-                       "grammar/default.textproto"):
+                       "grammar/default.textproto",
+                       "markers/default.textproto"):
             self.assertTrue(os.path.isfile(os.path.join(self.conf, config)),
                             config)
         self.assertTrue(os.path.isfile(self.path(
