@@ -63,6 +63,17 @@ absl::Status CheckPipelines(const v1::PipelineConfig& p,
         absl::StrCat("marker mode ", v1::MarkerMode_Name(p.marker_mode()),
                      ": this server has no marker deck"));
   }
+  // Cards only means no hand pipeline: one named as well is a contradiction
+  // the robot should hear about, not a setting silently ignored.
+  if (p.marker_mode() == v1::MARKER_MODE_MARKERS_ONLY &&
+      p.gesture_recognizer() != v1::GESTURE_RECOGNIZER_UNSPECIFIED &&
+      p.gesture_recognizer() != v1::GESTURE_RECOGNIZER_NONE) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "pipelines.gesture_recognizer: ",
+        v1::GestureRecognizer_Name(p.gesture_recognizer()),
+        " does not run with MARKER_MODE_MARKERS_ONLY; leave it unset, or use "
+        "MARKER_MODE_BOTH to read cards first and hands otherwise"));
+  }
   return absl::OkStatus();
 }
 
@@ -75,7 +86,9 @@ v1::PipelineConfig EffectivePipelines(const v1::PipelineConfig& requested,
                                               : v1::DIVER_DETECTOR_NONE);
   }
   if (p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_UNSPECIFIED) {
-    p.set_gesture_recognizer(defaults.gesture_model && defaults.contour_bank
+    p.set_gesture_recognizer(defaults.gesture_model && defaults.contour_bank &&
+                                     p.marker_mode() !=
+                                         v1::MARKER_MODE_MARKERS_ONLY
                                  ? v1::GESTURE_RECOGNIZER_REGION_CNN
                                  : v1::GESTURE_RECOGNIZER_NONE);
   }
@@ -267,7 +280,7 @@ absl::StatusOr<std::shared_ptr<Session>> Session::Create(
     cards = std::make_unique<perception::MarkerGestureRecognizer>(
         defaults.marker_deck, IntrinsicsOf(open.robot().camera()));
     card_reader = cards.get();
-    if (marker_mode == v1::MARKER_MODE_MARKERS_ONLY || !recognizer) {
+    if (!recognizer) {  // MARKERS_ONLY, or BOTH without a hand pipeline.
       recognizer = std::move(cards);
     } else {
       recognizer = std::make_unique<perception::PreferMarkers>(

@@ -93,8 +93,14 @@ TEST_P(MarkerSessionTest, TheSixInstructionsDecodeFromCards) {
   camera.set_cy(240);
   auto stream = client::SessionStream::Open(*stub_, open);
   ASSERT_TRUE(stream.ok()) << stream.status();
-  EXPECT_EQ((*stream)->opened().session().pipelines().marker_mode(),
-            GetParam());
+  const v1::PipelineConfig& pipelines =
+      (*stream)->opened().session().pipelines();
+  EXPECT_EQ(pipelines.marker_mode(), GetParam());
+  // Cards only: no hand pipeline runs, and the session says so.
+  EXPECT_EQ(pipelines.gesture_recognizer(),
+            GetParam() == v1::MARKER_MODE_MARKERS_ONLY
+                ? v1::GESTURE_RECOGNIZER_NONE
+                : v1::GESTURE_RECOGNIZER_REGION_CNN);
 
   // The scripted diver's tokens (wrong gestures in transitions included),
   // shown as cards instead of sent as client tokens.
@@ -211,6 +217,20 @@ TEST_F(MarkerSessionTest, TheSixInstructionsDecodeFromRenderedCards) {
   std::vector<std::string> expected;
   for (const auto& [tokens, text] : six) expected.push_back(text);
   EXPECT_EQ(decoded, expected);
+}
+
+TEST_F(MarkerSessionTest, CardsOnlyWithAHandPipelineIsRefused) {
+  v1::OpenSession open;
+  open.set_session_id("contradiction");
+  open.mutable_pipelines()->set_marker_mode(v1::MARKER_MODE_MARKERS_ONLY);
+  open.mutable_pipelines()->set_gesture_recognizer(
+      v1::GESTURE_RECOGNIZER_DETECTOR);
+  auto stream = client::SessionStream::Open(*stub_, open);
+  ASSERT_FALSE(stream.ok());
+  EXPECT_EQ(stream.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(stream.status().message(),
+              ::testing::HasSubstr("GESTURE_RECOGNIZER_DETECTOR does not run "
+                                   "with MARKER_MODE_MARKERS_ONLY"));
 }
 
 TEST(MarkerSessionSettingsTest, ABadDeckStopsTheServerWithItsName) {
