@@ -42,6 +42,7 @@ using client::SessionStream;
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 using ::testing::IsEmpty;
+using ::testing::Not;
 
 constexpr int kGrpcInvalidArgument = 3;
 
@@ -1371,7 +1372,6 @@ TEST(ServerLimitsTest, SigtermEndsStreamsWithUnavailableAndExitsCleanly) {
   FrameMaker maker;
   ASSERT_TRUE((*s)->Send(maker.Next(&kStop)).ok());
 
-  const absl::Time start = absl::Now();
   (*server)->Terminate();
   // The robot keeps streaming; the frame in flight is answered, then the
   // stream ends with UNAVAILABLE well before the grace period is over.
@@ -1388,8 +1388,13 @@ TEST(ServerLimitsTest, SigtermEndsStreamsWithUnavailableAndExitsCleanly) {
   }
   EXPECT_EQ(ended.code(), absl::StatusCode::kUnavailable) << ended;
   EXPECT_EQ((*server)->Wait(absl::Seconds(15)), 0);
-  EXPECT_LT(absl::Now() - start, absl::Seconds(10));
-  EXPECT_THAT((*server)->Log(), HasSubstr("received SIGTERM"));
+  const std::string log = (*server)->Log();
+  EXPECT_THAT(log, HasSubstr("received SIGTERM"));
+  // The stream ended by itself: nothing was left for the grace period to
+  // cancel (the server logs when it has to). Not a clock check, which a
+  // loaded machine's slow signal delivery would fail.
+  EXPECT_THAT(log, Not(HasSubstr("grace period over")));
+  EXPECT_THAT(log, HasSubstr("stopped"));
 }
 
 // Start-up errors stop the server with the place of the fault.
