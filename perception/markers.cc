@@ -123,6 +123,26 @@ const MarkerCard* MarkerCardDeck::Find(int id) const {
   return it == index_.end() ? nullptr : &deck_.card(it->second);
 }
 
+const MarkerCard* MarkerCardDeck::FindPairCard(fsm::GesturePair pair) const {
+  for (const MarkerCard& card : deck_.card()) {
+    if (card.has_pair() && ToGesture(card.pair().left()) == pair.left &&
+        ToGesture(card.pair().right()) == pair.right) {
+      return &card;
+    }
+  }
+  return nullptr;
+}
+
+const MarkerCard* MarkerCardDeck::FindHandCard(fsm::Gesture gesture) const {
+  for (const MarkerCard& card : deck_.card()) {
+    if (card.shows_case() == MarkerCard::kGesture &&
+        ToGesture(card.gesture()) == gesture) {
+      return &card;
+    }
+  }
+  return nullptr;
+}
+
 std::vector<DetectedMarker> DetectMarkers(
     const cv::Mat& image, const MarkerCardDeck& deck,
     const std::optional<CameraIntrinsics>& intrinsics) {

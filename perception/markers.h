@@ -49,6 +49,10 @@ class MarkerCardDeck {
   }
   // The card of marker `id`, or null when the deck has none.
   const MarkerCard* Find(int id) const;
+  // The first pair card showing `pair`, or null.
+  const MarkerCard* FindPairCard(fsm::GesturePair pair) const;
+  // The first one-hand card showing `gesture`, or null.
+  const MarkerCard* FindHandCard(fsm::Gesture gesture) const;
 
  private:
   MarkerCardDeck() = default;

@@ -231,7 +231,9 @@ absl::StatusOr<std::shared_ptr<Session>> Session::Create(
     if (t > absl::ZeroDuration()) options.abandon_timeout = t;
   }
   std::unique_ptr<perception::DiverDetector> detector;
-  switch (EffectivePipelines(open.pipelines(), defaults).diver_detector()) {
+  const v1::PipelineConfig pipelines =
+      EffectivePipelines(open.pipelines(), defaults);
+  switch (pipelines.diver_detector()) {
     case v1::DIVER_DETECTOR_MDPM: {
       auto params = MdpmParamsFrom(open.pipelines().mdpm());
       if (!params.ok()) return params.status();
@@ -248,7 +250,7 @@ absl::StatusOr<std::shared_ptr<Session>> Session::Create(
       break;
   }
   std::unique_ptr<perception::GestureRecognizer> recognizer;
-  switch (EffectivePipelines(open.pipelines(), defaults).gesture_recognizer()) {
+  switch (pipelines.gesture_recognizer()) {
     case v1::GESTURE_RECOGNIZER_REGION_CNN: {
       auto gesture_options =
           GestureOptionsFrom(open.pipelines().gestures(), defaults);
@@ -271,8 +273,7 @@ absl::StatusOr<std::shared_ptr<Session>> Session::Create(
       break;
   }
   // Cards instead of hands, or before them (markers.h's PreferMarkers).
-  const v1::MarkerMode marker_mode =
-      EffectivePipelines(open.pipelines(), defaults).marker_mode();
+  const v1::MarkerMode marker_mode = pipelines.marker_mode();
   std::unique_ptr<perception::MarkerGestureRecognizer> cards;
   const perception::MarkerGestureRecognizer* card_reader = nullptr;
   if (marker_mode == v1::MARKER_MODE_MARKERS_ONLY ||

@@ -42,20 +42,13 @@ absl::StatusOr<std::shared_ptr<const perception::MarkerCardDeck>> Deck() {
 absl::StatusOr<HeldCard> FindCard(const perception::MarkerCardDeck& deck,
                                   std::optional<fsm::GesturePair> pair,
                                   fsm::Gesture gesture) {
-  for (const perception::MarkerCard& c : deck.proto().card()) {
-    const bool match =
-        pair ? c.has_pair() &&
-                   static_cast<int>(c.pair().left()) ==
-                       static_cast<int>(pair->left) &&
-                   static_cast<int>(c.pair().right()) ==
-                       static_cast<int>(pair->right)
-             : c.shows_case() == perception::MarkerCard::kGesture &&
-                   static_cast<int>(c.gesture()) == static_cast<int>(gesture);
-    if (!match) continue;
+  const perception::MarkerCard* c =
+      pair ? deck.FindPairCard(*pair) : deck.FindHandCard(gesture);
+  if (c != nullptr) {
     HeldCard card;
-    card.marker_id = c.id();
+    card.marker_id = c->id();
     const int cells = deck.dictionary()->markerSize + 2;
-    cv::aruco::drawMarker(deck.dictionary(), c.id(), cells, card.pattern, 1);
+    cv::aruco::drawMarker(deck.dictionary(), c->id(), cells, card.pattern, 1);
     return card;
   }
   return absl::NotFoundError(

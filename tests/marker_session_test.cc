@@ -30,18 +30,16 @@ using ::testing::ElementsAre;
 // else the two one-hand cards (the diver's left hand on the image's right).
 std::vector<int> CardsFor(const perception::MarkerCardDeck& deck,
                           const v1::GestureToken& token) {
-  int left = -1, right = -1;
-  for (const perception::MarkerCard& card : deck.proto().card()) {
-    if (card.has_pair() && card.pair().left() == token.left() - 1 &&
-        card.pair().right() == token.right() - 1) {
-      return {card.id()};
-    }
-    if (!card.has_pair() && card.gesture() == token.left() - 1)
-      left = card.id();
-    if (!card.has_pair() && card.gesture() == token.right() - 1)
-      right = card.id();
+  // The API's gestures are the grammar's, shifted by UNSPECIFIED.
+  const auto gesture = [](v1::Gesture g) {
+    return static_cast<fsm::Gesture>(static_cast<int>(g) - 1);
+  };
+  const fsm::GesturePair pair{gesture(token.left()), gesture(token.right())};
+  if (const perception::MarkerCard* card = deck.FindPairCard(pair)) {
+    return {card->id()};
   }
-  return {left, right};
+  return {deck.FindHandCard(pair.left)->id(),
+          deck.FindHandCard(pair.right)->id()};
 }
 
 // A 640x480 frame showing the cards for `token` (none: an empty scene).
