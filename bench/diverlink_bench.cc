@@ -4,9 +4,13 @@
 // starts (the binary beside it, on a free loopback port).
 //
 //   diverlink-bench load [--sessions=32] [--fps=10] [--seconds=20]
+//                        [--aligned] [--analysis_slots=K]
 //       N sessions, each on its own connection, stream 640x480 JPEG frames
 //       rendered by the sim at F frames/s (paced by the clock, not by the
-//       results), with the server's default detectors on. Reports
+//       results), with the server's default detectors on. Each session's
+//       camera starts at its own random point of the frame interval, as
+//       independent robots' cameras do; --aligned starts them all at once,
+//       so that every frame interval begins with a burst of N. Reports
 //       throughput, send-to-result latency (p50/p99/max), frames the
 //       server dropped (latest frame wins), the server's CPU and RSS, and
 //       checks that no result is lost or out of order.
@@ -25,6 +29,7 @@
 #include <cstdio>
 #include <fstream>
 #include <memory>
+#include <random>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -47,6 +52,11 @@
 ABSL_FLAG(int, sessions, 32, "load: concurrent sessions.");
 ABSL_FLAG(double, fps, 10, "load: frames per second per session.");
 ABSL_FLAG(double, seconds, 20, "load: how long each session streams.");
+ABSL_FLAG(bool, aligned, false,
+          "load: every session's camera ticks at the same instant.");
+ABSL_FLAG(uint32_t, seed, 1, "load: seed of the cameras' random phases.");
+ABSL_FLAG(int, analysis_slots, 0,
+          "load: the server's analysis_slots (0: its default).");
 ABSL_FLAG(int, cycles, 1000, "soak: connect/stream/vanish cycles.");
 
 namespace diverlink::bench {
@@ -134,9 +144,11 @@ struct SessionTally {
   std::vector<double> latency_ms;
 };
 
+// Streams frames due from `first_due` on, 1/fps apart.
 void StreamOne(const std::string& address, const std::string& id,
                const std::vector<std::string>& frames, double fps,
-               absl::Duration duration, SessionTally& tally) {
+               absl::Time first_due, absl::Duration duration,
+               SessionTally& tally) {
   auto stub = NewStub(address);
   grpc::ClientContext context;
   auto stream = stub->StreamSession(&context);
@@ -150,9 +162,8 @@ void StreamOne(const std::string& address, const std::string& id,
       static_cast<int64_t>(absl::ToDoubleSeconds(duration) * fps);
   std::vector<absl::Time> sent_at(static_cast<size_t>(total) + 1);
   std::thread writer([&] {
-    const absl::Time start = absl::Now();
     for (int64_t k = 1; k <= total; ++k) {
-      const absl::Time due = start + absl::Seconds((k - 1) / fps);
+      const absl::Time due = first_due + absl::Seconds((k - 1) / fps);
       absl::SleepFor(due - absl::Now());
       sent_at[static_cast<size_t>(k)] = absl::Now();
       if (!stream->Write(
@@ -192,15 +203,24 @@ int Load(testing::ServerProcess& server) {
   const absl::Duration duration = absl::Seconds(absl::GetFlag(FLAGS_seconds));
   const std::vector<std::string> frames = SimFrames(30);
   std::vector<SessionTally> tallies(static_cast<size_t>(sessions));
-  const ProcessUsage before = Usage(server.pid());
-  const absl::Time start = absl::Now();
+  // Every session has opened before the first frame is due.
+  const absl::Time first_due = absl::Now() + absl::Seconds(2);
+  std::mt19937 random(absl::GetFlag(FLAGS_seed));
+  std::uniform_real_distribution<double> phase(0, 1 / fps);
+  const bool aligned = absl::GetFlag(FLAGS_aligned);
   std::vector<std::thread> threads;
   for (int i = 0; i < sessions; ++i) {
-    threads.emplace_back([&, i] {
-      StreamOne(server.address(), absl::StrCat("load-", i), frames, fps,
+    const absl::Time due = first_due + (aligned ? absl::ZeroDuration()
+                                                : absl::Seconds(phase(random)));
+    threads.emplace_back([&, i, due] {
+      StreamOne(server.address(), absl::StrCat("load-", i), frames, fps, due,
                 duration, tallies[static_cast<size_t>(i)]);
     });
   }
+  // Rates count from the first frame, not the opens.
+  absl::SleepFor(first_due - absl::Now());
+  const ProcessUsage before = Usage(server.pid());
+  const absl::Time start = absl::Now();
   for (std::thread& t : threads) t.join();
   const double wall_s = absl::ToDoubleSeconds(absl::Now() - start);
   const ProcessUsage after = Usage(server.pid());
@@ -219,12 +239,13 @@ int Load(testing::ServerProcess& server) {
   const int64_t lost = all.sent - all.results - all.dropped;
   std::printf(
       "load: %d sessions x %.0f frames/s for %.0f s (640x480 JPEG, default "
-      "detectors)\n"
+      "detectors, cameras %s)\n"
       "  sent %lld, results %lld (%.1f/s), dropped by the server %lld "
       "(%.1f %%), lost %lld, out of order %lld, failed streams %d\n"
       "  latency send-to-result: p50 %.1f ms, p99 %.1f ms, max %.1f ms\n"
       "  server: CPU %.2f cores, RSS %ld MB (peak %ld MB)\n",
       sessions, fps, absl::ToDoubleSeconds(duration),
+      aligned ? "ticking together" : "at random phases",
       static_cast<long long>(all.sent), static_cast<long long>(all.results),
       all.results / wall_s, static_cast<long long>(all.dropped),
       all.sent > 0 ? 100.0 * all.dropped / all.sent : 0.0,
@@ -298,6 +319,8 @@ int main(int argc, char** argv) {
   // The soak's sessions must expire within the run.
   std::vector<std::string> server_args = {"--max_sessions=256"};
   if (mode == "soak") server_args.push_back("--session_ttl=1s");
+  if (const int slots = absl::GetFlag(FLAGS_analysis_slots); slots > 0)
+    server_args.push_back(absl::StrCat("--analysis_slots=", slots));
   auto server = diverlink::testing::ServerProcess::Start(server_args);
   if (!server.ok()) {
     std::fprintf(stderr, "diverlink-bench: %s\n",

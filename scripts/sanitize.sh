@@ -1,20 +1,33 @@
 #!/usr/bin/env bash
 # SPDX-License-Identifier: Apache-2.0
-# Builds the project under the asan preset (AddressSanitizer with its leak
-# checker, and UndefinedBehaviorSanitizer) and runs the test suite there.
-# Tests labelled "heavy" (the closed loop's long sim run) are left to the
-# release suite: under ASan it would take minutes and exercise no code the
-# others do not. (No ThreadSanitizer run: docs/reliability.md says why.)
+# Builds the project under sanitizer presets and runs the test suite under
+# each: asan (AddressSanitizer with its leak checker, and
+# UndefinedBehaviorSanitizer) and tsan (ThreadSanitizer, with the
+# suppressions of tests/tsan.supp for Debian's uninstrumented libraries).
+# Any report fails the test it comes from. Tests labelled "heavy" (the
+# closed loop's long sim run) are left to the release suite: under a
+# sanitizer it would take many minutes and exercise no code the others do
+# not. The tsan suite also leaves out the "transport" copies of the server
+# suite (over TLS and mTLS): what they add is gRPC's own code.
 #
-#   scripts/sanitize.sh
+#   scripts/sanitize.sh [asan|tsan ...]    (default: both)
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-preset=asan
+presets=("$@")
+[[ ${#presets[@]} -gt 0 ]] || presets=(asan tsan)
 "$root/deploy/bootstrap.sh"
-cd "$root"
-cmake --preset "$preset" > /dev/null
-cmake --build "build-$preset" -j "$(nproc)"
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-cd "build-$preset"
-ctest --output-on-failure -j "$(nproc)" --timeout 600 -LE heavy
+export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$root/tests/tsan.supp"
+for preset in "${presets[@]}"; do
+  case "$preset" in
+    asan) skip=heavy ;;
+    tsan) skip='heavy|transport' ;;
+    *) echo "sanitize.sh: unknown preset \"$preset\" (asan or tsan)" >&2; exit 2 ;;
+  esac
+  cd "$root"
+  cmake --preset "$preset" > /dev/null
+  cmake --build "build-$preset" -j "$(nproc)"
+  (cd "build-$preset" &&
+    ctest --output-on-failure -j "$(nproc)" --timeout 900 -LE "$skip")
+done

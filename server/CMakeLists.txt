@@ -10,13 +10,13 @@ target_link_libraries(diverlink_access PUBLIC diverlink_access_proto absl::statu
                       absl::strings PRIVATE diverlink_common OpenSSL::Crypto diverlink_warnings)
 
 add_library(diverlink_server STATIC
-  convert.cc frame_queue.cc log.cc metrics.cc metrics_endpoint.cc options.cc server.cc
+  analysis_gate.cc convert.cc frame_queue.cc log.cc metrics.cc metrics_endpoint.cc options.cc server.cc
   server_metrics.cc service.cc session.cc session_registry.cc watch_queue.cc)
 target_include_directories(diverlink_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_server
   PUBLIC diverlink_api_proto diverlink_access diverlink_fsm diverlink_perception gRPC::grpc++
-         absl::synchronization absl::time absl::status absl::statusor
-  PRIVATE diverlink_server_config_proto diverlink_common gRPC::grpc++_reflection absl::flat_hash_set absl::strings absl::str_format
+         diverlink_common absl::time absl::status absl::statusor
+  PRIVATE diverlink_server_config_proto gRPC::grpc++_reflection absl::flat_hash_set absl::strings absl::str_format
           PkgConfig::HTTPLIB diverlink_warnings)
 target_compile_definitions(diverlink_server PRIVATE DIVERLINK_VERSION="${PROJECT_VERSION}")
 

@@ -15,13 +15,13 @@ bool Droppable(const Arrival& a) {
 }  // namespace
 
 void FrameQueue::Push(Arrival arrival) {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   auto room = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     return closed_ || abandoned_ ||
            static_cast<int>(waiting_.size()) < capacity_ ||
            std::any_of(waiting_.begin(), waiting_.end(), Droppable);
   };
-  mu_.Await(absl::Condition(&room));
+  mu_.Await(room);
   if (closed_ || abandoned_) return;
   if (static_cast<int>(waiting_.size()) >= capacity_) {
     waiting_.erase(std::find_if(waiting_.begin(), waiting_.end(), Droppable));
@@ -31,22 +31,22 @@ void FrameQueue::Push(Arrival arrival) {
 }
 
 void FrameQueue::Close() {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   closed_ = true;
 }
 
 void FrameQueue::Abandon() {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   abandoned_ = true;
   waiting_.clear();
 }
 
 bool FrameQueue::Pop(Arrival& out, uint32_t& dropped) {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   auto ready = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     return !waiting_.empty() || closed_;
   };
-  mu_.Await(absl::Condition(&ready));
+  mu_.Await(ready);
   if (waiting_.empty()) return false;
   out = std::move(waiting_.front());
   waiting_.pop_front();

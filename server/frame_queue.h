@@ -16,8 +16,8 @@
 #include <cstdint>
 #include <deque>
 
-#include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "common/mutex.h"
 #include "diverlink/v1/diverlink.pb.h"
 
 namespace diverlink::server {
@@ -51,7 +51,7 @@ class FrameQueue {
 
  private:
   const int capacity_;
-  absl::Mutex mu_;
+  Mutex mu_;
   std::deque<Arrival> waiting_ ABSL_GUARDED_BY(mu_);
   uint32_t dropped_ ABSL_GUARDED_BY(mu_) = 0;
   bool closed_ ABSL_GUARDED_BY(mu_) = false;

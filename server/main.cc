@@ -52,6 +52,9 @@ ABSL_FLAG(std::string, diver_model, "",
           "empty: the built-in models/diver-compact.");
 ABSL_FLAG(int, perception_threads, 1,
           "Threads OpenCV may use for one frame's inference.");
+ABSL_FLAG(int, analysis_slots, 0,
+          "Frames analysed at once across sessions; 0: the cores divided by "
+          "perception_threads.");
 ABSL_FLAG(std::string, gesture_model, "",
           "Gesture CNN description (a crop classifier, detector_model.proto); "
           "empty: the built-in models/gesture-cnn.");
@@ -144,6 +147,7 @@ absl::StatusOr<ServerOptions> OptionsFromFlags() {
   OverrideIfGiven(FLAGS_shutdown_grace, options.shutdown_grace);
   OverrideIfGiven(FLAGS_diver_model, options.diver_model);
   OverrideIfGiven(FLAGS_perception_threads, options.perception_threads);
+  OverrideIfGiven(FLAGS_analysis_slots, options.analysis_slots);
   OverrideIfGiven(FLAGS_gesture_model, options.gesture_model);
   OverrideIfGiven(FLAGS_hand_colours, options.hand_colours);
   OverrideIfGiven(FLAGS_gesture_detector, options.gesture_detector);

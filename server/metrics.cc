@@ -152,7 +152,7 @@ MetricsRegistry::Series& MetricsRegistry::AddSeries(const std::string& name,
 Counter& MetricsRegistry::AddCounter(const std::string& name,
                                      const std::string& help,
                                      const Labels& labels) {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   Series& s = AddSeries(name, help, Type::kCounter, labels);
   s.counter = std::make_unique<Counter>();
   return *s.counter;
@@ -161,7 +161,7 @@ Counter& MetricsRegistry::AddCounter(const std::string& name,
 Gauge& MetricsRegistry::AddGauge(const std::string& name,
                                  const std::string& help,
                                  const Labels& labels) {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   Series& s = AddSeries(name, help, Type::kGauge, labels);
   s.gauge = std::make_unique<Gauge>();
   return *s.gauge;
@@ -171,7 +171,7 @@ Histogram& MetricsRegistry::AddHistogram(const std::string& name,
                                          const std::string& help,
                                          std::vector<double> upper_bounds,
                                          const Labels& labels) {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   Series& s = AddSeries(name, help, Type::kHistogram, labels);
   s.histogram = std::make_unique<Histogram>(std::move(upper_bounds));
   return *s.histogram;
@@ -181,7 +181,7 @@ void MetricsRegistry::AddGaugeFunction(const std::string& name,
                                        const std::string& help,
                                        const Labels& labels,
                                        std::function<double()> read) {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   AddSeries(name, help, Type::kGauge, labels).read = std::move(read);
 }
 
@@ -189,12 +189,12 @@ void MetricsRegistry::AddCounterFunction(const std::string& name,
                                          const std::string& help,
                                          const Labels& labels,
                                          std::function<double()> read) {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   AddSeries(name, help, Type::kCounter, labels).read = std::move(read);
 }
 
 std::string MetricsRegistry::Render() const {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   std::string out;
   for (const auto& f : families_) {
     static constexpr const char* kTypeNames[] = {"counter", "gauge",

@@ -86,6 +86,8 @@ absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
   if (config.has_perception_threads()) {
     options.perception_threads = static_cast<int>(config.perception_threads());
   }
+  if (config.has_analysis_slots())
+    options.analysis_slots = static_cast<int>(config.analysis_slots());
   if (config.has_gesture_model())
     options.gesture_model = Resolve(dir, config.gesture_model());
   if (config.hand_colours_size() > 0) {
@@ -157,6 +159,8 @@ absl::Status ValidateOptions(const ServerOptions& o) {
     return bad("max_preview_fps: must be above 0 and at most 100");
   if (o.perception_threads < 1 || o.perception_threads > 64)
     return bad("perception_threads: must be 1-64");
+  if (o.analysis_slots < 0 || o.analysis_slots > 256)
+    return bad("analysis_slots: must be 0 (one per core) to 256");
   if (o.hand_colours.empty()) return bad("hand_colours: name at least one");
   if (absl::Status s = perception::HandColourPresets(o.hand_colours).status();
       !s.ok())

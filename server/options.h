@@ -43,6 +43,8 @@ struct ServerOptions {
   // A detector_model.proto description; empty: the built-in diver model.
   std::string diver_model;
   int perception_threads = 1;
+  // Frames analysed at once; 0: cores / perception_threads.
+  int analysis_slots = 0;
   // A crop-classifier description; empty: the built-in gesture CNN.
   std::string gesture_model;
   std::vector<std::string> hand_colours = {"skin-air", "skin-water"};

@@ -3,6 +3,7 @@
 #include "server/server.h"
 
 #include <malloc.h>
+#include <sched.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -37,6 +38,15 @@ void RemoveStaleUnixSocket(const std::string& address) {
   struct stat st;
   if (::lstat(path.c_str(), &st) == 0 && S_ISSOCK(st.st_mode))
     ::unlink(path.c_str());
+}
+
+// analysis_slots, with 0 worked out from the CPUs this process may run on.
+int AnalysisSlots(const ServerOptions& options) {
+  if (options.analysis_slots > 0) return options.analysis_slots;
+  cpu_set_t cpus;
+  const int cores =
+      sched_getaffinity(0, sizeof(cpus), &cpus) == 0 ? CPU_COUNT(&cpus) : 1;
+  return std::max(1, cores / options.perception_threads);
 }
 
 bool IsLoopback(const std::string& address) {
@@ -196,16 +206,23 @@ DiverLinkServer::DiverLinkServer(const ServerOptions& options,
       registry_(defaults, options.max_sessions,
                 options.max_sessions_per_identity, options.session_ttl),
       metrics_([this] { return registry_.CountByState(); }),
-      service_(registry_, defaults, metrics_, access_.get()) {}
+      service_(registry_, defaults, AnalysisSlots(options), metrics_,
+               access_.get()) {
+  LOG_INFO("analysing up to ", AnalysisSlots(options),
+           " frames at a time with ", options.perception_threads,
+           " OpenCV thread", options.perception_threads == 1 ? "" : "s",
+           " each");
+}
 
 absl::StatusOr<std::unique_ptr<DiverLinkServer>> DiverLinkServer::Start(
     const ServerOptions& options) {
   if (absl::Status s = ValidateOptions(options); !s.ok()) return s;
+  // OpenCV's pool is process-wide: it bounds each frame's inference, while
+  // concurrent sessions run on their own stream threads. Set before the
+  // models load, so that loading keeps to it too.
+  cv::setNumThreads(options.perception_threads);
   auto defaults = LoadSessionDefaults(options);
   if (!defaults.ok()) return defaults.status();
-  // OpenCV's pool is process-wide: it bounds each frame's inference, while
-  // concurrent sessions run on their own stream threads.
-  cv::setNumThreads(options.perception_threads);
 
   std::unique_ptr<const AccessPolicy> access;
   if (!options.access_file.empty()) {

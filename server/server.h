@@ -14,7 +14,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "absl/synchronization/notification.h"
+#include "common/mutex.h"
 #include "grpcpp/server.h"
 #include "server/access.h"
 #include "server/metrics_endpoint.h"
@@ -69,7 +69,7 @@ class DiverLinkServer {
   std::unique_ptr<MetricsEndpoint> metrics_endpoint_;  // Null: none.
   std::unique_ptr<grpc::Server> server_;
   std::vector<std::string> addresses_;
-  absl::Notification stop_reaper_;
+  Notification stop_reaper_;
   std::thread reaper_;
   bool shut_down_ = false;
 };

@@ -38,12 +38,12 @@ SessionDefaults Untracked(SessionDefaults defaults) {
 class DiverLinkService::StreamScope {
  public:
   explicit StreamScope(DiverLinkService& service) : service_(service) {
-    absl::MutexLock lock(&service_.mu_);
+    MutexLock lock(&service_.mu_);
     ++service_.active_streams_;
     service_.metrics_.StreamStarted();
   }
   ~StreamScope() {
-    absl::MutexLock lock(&service_.mu_);
+    MutexLock lock(&service_.mu_);
     --service_.active_streams_;
     service_.metrics_.StreamEnded();
   }
@@ -53,19 +53,20 @@ class DiverLinkService::StreamScope {
 };
 
 bool DiverLinkService::WaitForStreamsToEnd(absl::Time deadline) {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   auto none = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     return active_streams_ == 0;
   };
-  return mu_.AwaitWithDeadline(absl::Condition(&none), deadline);
+  return mu_.AwaitWithDeadline(none, deadline);
 }
 
 DiverLinkService::DiverLinkService(SessionRegistry& registry,
                                    SessionDefaults analysis_defaults,
-                                   ServerMetrics& metrics,
+                                   int analysis_slots, ServerMetrics& metrics,
                                    const AccessPolicy* access)
     : registry_(registry),
       analysis_defaults_(Untracked(std::move(analysis_defaults))),
+      analysis_gate_(analysis_slots),
       metrics_(metrics),
       access_(access) {}
 
@@ -177,6 +178,7 @@ grpc::Status DiverLinkService::StreamSession(
   while (writing && frames.Pop(arrival, dropped)) {
     v1::FrameResult* result = response.mutable_result();
     if (arrival.request.has_frame()) {
+      AnalysisGate::Pass pass = analysis_gate_.Enter();
       session.ProcessFrame(arrival.request.frame(), arrival.received, dropped,
                            *result);
     } else {
@@ -233,7 +235,10 @@ grpc::Status DiverLinkService::AnalyzeImage(
   v1::Frame frame;
   *frame.mutable_image() = request->image();
   v1::FrameResult result;
-  (*session)->ProcessFrame(frame, absl::Now(), /*dropped_before=*/0, result);
+  {
+    AnalysisGate::Pass pass = analysis_gate_.Enter();
+    (*session)->ProcessFrame(frame, absl::Now(), /*dropped_before=*/0, result);
+  }
   if (result.status().code() != 0) {
     return grpc::Status(static_cast<grpc::StatusCode>(result.status().code()),
                         result.status().message());

@@ -6,7 +6,8 @@
 //
 // Thread-safe: gRPC calls it from many threads. Each stream runs in its own
 // handler thread (synchronous API), so a session's frames are processed in
-// order and sessions run in parallel. With an access policy every call
+// order and sessions run in parallel, at most `analysis_slots` frames at a
+// time (analysis_gate.h). With an access policy every call
 // carries a bearer token, checked before anything else is done.
 
 #ifndef DIVERLINK_SERVER_SERVICE_H_
@@ -14,9 +15,10 @@
 
 #include <atomic>
 
-#include "absl/synchronization/mutex.h"
+#include "common/mutex.h"
 #include "diverlink/v1/diverlink.grpc.pb.h"
 #include "server/access.h"
+#include "server/analysis_gate.h"
 #include "server/server_metrics.h"
 #include "server/session_registry.h"
 
@@ -25,9 +27,10 @@ namespace diverlink::server {
 class DiverLinkService final : public v1::DiverLink::Service {
  public:
   // `metrics` gets what the streams do. It and `access` (null: no
-  // authentication) must outlive the service.
+  // authentication) must outlive the service. At most `analysis_slots`
+  // frames or images are analysed at once.
   DiverLinkService(SessionRegistry& registry, SessionDefaults analysis_defaults,
-                   ServerMetrics& metrics,
+                   int analysis_slots, ServerMetrics& metrics,
                    const AccessPolicy* access = nullptr);
 
   // Asks every stream and watch to end after its current message; new
@@ -85,10 +88,11 @@ class DiverLinkService final : public v1::DiverLink::Service {
 
   SessionRegistry& registry_;
   const SessionDefaults analysis_defaults_;
+  AnalysisGate analysis_gate_;
   ServerMetrics& metrics_;
   const AccessPolicy* const access_;
   std::atomic<bool> draining_{false};
-  absl::Mutex mu_;
+  Mutex mu_;
   int active_streams_ ABSL_GUARDED_BY(mu_) = 0;
 };
 

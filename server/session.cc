@@ -292,7 +292,7 @@ absl::StatusOr<std::shared_ptr<Session>> Session::Create(
       new Session(std::move(id), open, std::move(grammar_name),
                   std::move(grammar), options, std::move(detector),
                   std::move(recognizer), defaults, now, std::move(owner)));
-  absl::MutexLock lock(&session->mu_);
+  MutexLock lock(&session->mu_);
   session->card_reader_ = card_reader;
   return session;
 }
@@ -353,7 +353,7 @@ void Session::ProcessFrame(const v1::Frame& frame, absl::Time received,
       frame.has_capture_time() ? FromProto(frame.capture_time()) : received;
   ToProto(capture_time, *result.mutable_capture_time());
 
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   stats_.set_frames_received(stats_.frames_received() + 1 + dropped_before);
   stats_.set_frames_dropped(stats_.frames_dropped() + dropped_before);
   absl::Status status = CheckFrame(frame);
@@ -585,7 +585,7 @@ absl::StatusOr<uint64_t> Session::Attach(std::function<void()> cancel,
   std::function<void()> cancel_old;
   uint64_t token;
   {
-    absl::MutexLock lock(&mu_);
+    MutexLock lock(&mu_);
     if (closed_)
       return absl::NotFoundError(absl::StrCat("session ", id_, " was closed"));
     if (attached_token_ != 0) {
@@ -610,7 +610,7 @@ absl::StatusOr<uint64_t> Session::Attach(std::function<void()> cancel,
 }
 
 void Session::Detach(uint64_t token, absl::Time now, absl::Duration ttl) {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   if (attached_token_ != token) return;
   attached_token_ = 0;
   attached_.store(false);
@@ -619,7 +619,7 @@ void Session::Detach(uint64_t token, absl::Time now, absl::Duration ttl) {
 }
 
 bool Session::Expired(absl::Time now) const {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   return closed_ || (attached_token_ == 0 && now >= expire_time_);
 }
 
@@ -627,7 +627,7 @@ void Session::Close() {
   std::function<void()> cancel;
   std::vector<std::shared_ptr<WatchQueue>> watchers;
   {
-    absl::MutexLock lock(&mu_);
+    MutexLock lock(&mu_);
     closed_ = true;
     cancel = std::move(cancel_stream_);
     cancel_stream_ = nullptr;
@@ -640,7 +640,7 @@ void Session::Close() {
 }
 
 void Session::Reset() {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   std::string text = decoder_.Reset();
   if (!pending_reset_ || !text.empty()) pending_reset_text_ = std::move(text);
   pending_reset_ = true;
@@ -648,7 +648,7 @@ void Session::Reset() {
 
 absl::Status Session::UpdateDecoder(const v1::DecoderConfig& update,
                                     const std::vector<std::string>& paths) {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   fsm::DecoderOptions options = decoder_.options();
   for (const std::string& path : paths) {
     if (path == "decoder_config.hold_frames") {
@@ -704,7 +704,7 @@ absl::StatusOr<std::shared_ptr<WatchQueue>> Session::AddWatcher(
     if (preview->jpeg_quality() > 0)
       settings->jpeg_quality = static_cast<int>(preview->jpeg_quality());
   }
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   if (closed_)
     return absl::NotFoundError(absl::StrCat("session ", id_, " was closed"));
   if (static_cast<int>(watchers_.size()) >= max_watchers_) {
@@ -718,13 +718,13 @@ absl::StatusOr<std::shared_ptr<WatchQueue>> Session::AddWatcher(
 }
 
 void Session::RemoveWatcher(const std::shared_ptr<WatchQueue>& watcher) {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   watchers_.erase(std::remove(watchers_.begin(), watchers_.end(), watcher),
                   watchers_.end());
 }
 
 void Session::Snapshot(v1::Session& out) const {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   out.set_name(absl::StrCat("sessions/", id_));
   out.set_session_id(id_);
   out.set_state(attached_token_ != 0 ? v1::Session::ATTACHED

@@ -22,8 +22,8 @@
 
 #include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
-#include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "common/mutex.h"
 #include "diverlink/v1/diverlink.pb.h"
 #include "fsm/decoder.h"
 #include "perception/box_tracker.h"
@@ -167,7 +167,7 @@ class Session {
   const float max_preview_fps_;
   const absl::Time create_time_;
 
-  mutable absl::Mutex mu_;
+  mutable Mutex mu_;
   fsm::Decoder decoder_ ABSL_GUARDED_BY(mu_);
   // The diver detector (null: none runs) and, for box detectors on a
   // stream, the tracker over its boxes (null: boxes reported as detected).

@@ -47,7 +47,7 @@ absl::StatusOr<SessionRegistry::Attachment> SessionRegistry::Open(
         "\" is not 1-128 characters of [A-Za-z0-9._-]"));
   }
   std::vector<std::shared_ptr<Session>> freed;
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   ReapLocked(now, freed);
   std::string id = open.session_id();
   if (!id.empty()) {
@@ -92,7 +92,7 @@ void SessionRegistry::Detach(const Attachment& attachment, absl::Time now) {
 
 absl::StatusOr<std::shared_ptr<Session>> SessionRegistry::Find(
     const std::string& id, absl::Time now) {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   auto it = sessions_.find(id);
   if (it == sessions_.end() || it->second->Expired(now)) {
     return absl::NotFoundError(absl::StrCat("no live session \"", id, "\""));
@@ -102,7 +102,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionRegistry::Find(
 
 std::vector<std::shared_ptr<Session>> SessionRegistry::List(absl::Time now) {
   std::vector<std::shared_ptr<Session>> out;
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   for (const auto& [id, s] : sessions_) {
     if (!s->Expired(now)) out.push_back(s);
   }
@@ -112,7 +112,7 @@ std::vector<std::shared_ptr<Session>> SessionRegistry::List(absl::Time now) {
 absl::Status SessionRegistry::Close(const std::string& id) {
   std::shared_ptr<Session> session;
   {
-    absl::MutexLock lock(&mu_);
+    MutexLock lock(&mu_);
     auto it = sessions_.find(id);
     if (it == sessions_.end())
       return absl::NotFoundError(absl::StrCat("no live session \"", id, "\""));
@@ -138,7 +138,7 @@ void SessionRegistry::ReapLocked(absl::Time now,
 int SessionRegistry::Reap(absl::Time now) {
   std::vector<std::shared_ptr<Session>> freed;
   {
-    absl::MutexLock lock(&mu_);
+    MutexLock lock(&mu_);
     ReapLocked(now, freed);
   }
   // Closing (and freeing, when no stream still holds it) happens outside the
@@ -150,19 +150,19 @@ int SessionRegistry::Reap(absl::Time now) {
 void SessionRegistry::CloseAll() {
   std::map<std::string, std::shared_ptr<Session>> all;
   {
-    absl::MutexLock lock(&mu_);
+    MutexLock lock(&mu_);
     all.swap(sessions_);
   }
   for (const auto& [id, s] : all) s->Close();
 }
 
 size_t SessionRegistry::size() const {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   return sessions_.size();
 }
 
 ServerMetrics::SessionCounts SessionRegistry::CountByState() const {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   ServerMetrics::SessionCounts counts;
   for (const auto& [id, session] : sessions_) {
     ++(session->attached() ? counts.attached : counts.detached);

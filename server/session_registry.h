@@ -16,8 +16,8 @@
 
 #include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
-#include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "common/mutex.h"
 #include "diverlink/v1/diverlink.pb.h"
 #include "server/server_metrics.h"
 #include "server/session.h"
@@ -88,7 +88,7 @@ class SessionRegistry {
   const int max_sessions_;
   const int max_per_owner_;
   const absl::Duration ttl_;
-  mutable absl::Mutex mu_;
+  mutable Mutex mu_;
   std::map<std::string, std::shared_ptr<Session>> sessions_
       ABSL_GUARDED_BY(mu_);
   uint64_t id_counter_ ABSL_GUARDED_BY(mu_) = 0;

@@ -38,7 +38,7 @@ cv::Mat WatchQueue::PreviewOf(const cv::Mat& image,
 }
 
 void WatchQueue::Push(const v1::FrameResult& result, const cv::Mat& image) {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   if (closed_) return;
   if (static_cast<int>(queue_.size()) >= capacity_) {
     queue_.pop_front();
@@ -48,7 +48,7 @@ void WatchQueue::Push(const v1::FrameResult& result, const cv::Mat& image) {
 }
 
 void WatchQueue::Close() {
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   closed_ = true;
 }
 
@@ -56,11 +56,11 @@ WatchQueue::PopResult WatchQueue::Pop(absl::Duration timeout,
                                       v1::WatchSessionResponse& out) {
   Entry entry;
   {
-    absl::MutexLock lock(&mu_);
+    MutexLock lock(&mu_);
     auto ready = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
       return !queue_.empty() || closed_;
     };
-    mu_.AwaitWithTimeout(absl::Condition(&ready), timeout);
+    mu_.AwaitWithTimeout(ready, timeout);
     if (queue_.empty())
       return closed_ ? PopResult::kClosed : PopResult::kTimeout;
     entry = std::move(queue_.front());

@@ -15,8 +15,8 @@
 #include <deque>
 #include <optional>
 
-#include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "common/mutex.h"
 #include "diverlink/v1/diverlink.pb.h"
 #include "opencv2/core.hpp"
 
@@ -63,7 +63,7 @@ class WatchQueue {
 
   const int capacity_;
   const std::optional<PreviewSettings> preview_;
-  absl::Mutex mu_;
+  Mutex mu_;
   std::deque<Entry> queue_ ABSL_GUARDED_BY(mu_);
   uint32_t dropped_ ABSL_GUARDED_BY(mu_) = 0;
   bool closed_ ABSL_GUARDED_BY(mu_) = false;

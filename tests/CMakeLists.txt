@@ -4,6 +4,8 @@
 # binary whose tests CTest lists one by one (and runs after the fixture's
 # setup test, when one is named), each with a timeout (default 120 s).
 # Label "heavy": long sim runs that the sanitizer suites leave out.
+# Label "transport": copies of a suite over another transport, which the
+# ThreadSanitizer suite leaves out.
 function(diverlink_test name source)
   cmake_parse_arguments(ARG "" "REQUIRES_FIXTURE;TIMEOUT" "LABELS" ${ARGN})
   if(NOT ARG_TIMEOUT)
@@ -48,12 +50,14 @@ add_dependencies(server_integration_test diverlinkd)
 # GCC 12's -Wrestrict misfires inside gtest's printing of protobuf messages
 # (GCC bug 105329, std::string operator+ inlined).
 target_compile_options(server_integration_test PRIVATE -Wno-restrict)
-# Its ServerTest suite again over TLS, and over mTLS with tokens.
+# Its ServerTest suite again over TLS, and over mTLS with tokens. Label
+# "transport": the ThreadSanitizer suite leaves these copies out, since what
+# they add is gRPC's own TLS code, which TSan cannot check (tests/tsan.supp).
 foreach(transport tls mtls)
   gtest_discover_tests(server_integration_test TEST_PREFIX "${transport}." TEST_FILTER "ServerTest.*"
                        DISCOVERY_TIMEOUT 60
                        PROPERTIES TIMEOUT 120 ENVIRONMENT DIVERLINK_TEST_TRANSPORT=${transport}
-                                  FIXTURES_REQUIRED training_exports)
+                                  FIXTURES_REQUIRED training_exports LABELS transport)
 endforeach()
 
 # The independent client: Debian's python3-grpcio, with stubs generated at
@@ -120,12 +124,14 @@ diverlink_test(batch_test batch_test.cc diverlink_batch diverlink_results_log di
                absl::strings absl::str_format gRPC::grpc++)
 add_dependencies(batch_test diverlinkd diverlink-pilot diverlink-batch diverlink-synth)
 
+diverlink_test(mutex_test mutex_test.cc diverlink_common)
 diverlink_test(frame_queue_test frame_queue_test.cc diverlink_server)
+diverlink_test(analysis_gate_test analysis_gate_test.cc diverlink_server)
 
 # diverlink-impair: latency, jitter, a bandwidth cap and cuts, in user space.
 add_executable(diverlink-impair tools/impair_proxy.cc)
 target_link_libraries(diverlink-impair PRIVATE absl::flags absl::flags_parse absl::strings
-                      absl::synchronization absl::time Threads::Threads diverlink_warnings)
+                      diverlink_common absl::time Threads::Threads diverlink_warnings)
 
 # Access control: the policy alone, then over TLS and mTLS with a throwaway CA.
 diverlink_test(access_test access_test.cc diverlink_access diverlink_test_support protobuf::libprotobuf)

@@ -49,6 +49,7 @@ TEST(OptionsTest, ShippedExampleConfigHoldsTheBuiltInDefaults) {
   EXPECT_EQ(from_file.shutdown_grace, defaults.shutdown_grace);
   EXPECT_EQ(from_file.diver_model, defaults.diver_model);
   EXPECT_EQ(from_file.perception_threads, defaults.perception_threads);
+  EXPECT_EQ(from_file.analysis_slots, defaults.analysis_slots);
   EXPECT_EQ(from_file.gesture_model, defaults.gesture_model);
   EXPECT_EQ(from_file.hand_colours, defaults.hand_colours);
   EXPECT_EQ(from_file.gesture_detector, defaults.gesture_detector);
@@ -103,6 +104,11 @@ TEST(OptionsTest, BadValuesAreNamedWithTheFile) {
   EXPECT_THAT(std::string(s.message()), HasSubstr("max_preview_side"));
   s = ApplyConfigFile(ConfigFile("max_preview_fps: 0\n"), options);
   EXPECT_THAT(std::string(s.message()), HasSubstr("max_preview_fps"));
+  s = ApplyConfigFile(ConfigFile("analysis_slots: 257\n"), options);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(s.message()),
+              HasSubstr("analysis_slots: must be 0 (one per core) to 256"));
+  EXPECT_EQ(options.analysis_slots, ServerOptions().analysis_slots);
 
   s = ApplyConfigFile(ConfigFile("hand_colours: \"skin-martian\"\n"), options);
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);

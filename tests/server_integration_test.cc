@@ -112,9 +112,21 @@ std::string Png(int width, int height) {
 // "mtls", mutual TLS with every call carrying an admin token.
 class ServerTest : public ::testing::Test {
  protected:
+  // A server that does not start fails every test with the reason: an
+  // assertion here would only skip them.
   static void SetUpTestSuite() {
     dir_ = new std::string(testing::MakeTempDir());
     connection_ = new client::ConnectionOptions();
+    absl::StatusOr<std::unique_ptr<testing::ServerProcess>> server =
+        StartServer();
+    if (server.ok()) {
+      server_ = server->release();
+      connection_->address = server_->address();
+    } else {
+      startup_error_ = new std::string(server.status().ToString());
+    }
+  }
+  static absl::StatusOr<std::unique_ptr<testing::ServerProcess>> StartServer() {
     // A config file sets what has no flag, so the file path is tested too.
     WriteFile(*dir_ + "/diverlinkd.textproto",
               "max_frame_bytes: 65536\n"
@@ -125,11 +137,12 @@ class ServerTest : public ::testing::Test {
     const char* transport = std::getenv("DIVERLINK_TEST_TRANSPORT");
     const std::string mode = transport == nullptr ? "" : transport;
     if (mode == "tls" || mode == "mtls") {
-      ASSERT_EQ(std::system(absl::StrCat(DIVERLINK_SOURCE_DIR,
-                                         "/tests/tls/make-certs.sh ", *dir_,
-                                         " > /dev/null")
-                                .c_str()),
-                0);
+      if (std::system(absl::StrCat(DIVERLINK_SOURCE_DIR,
+                                   "/tests/tls/make-certs.sh ", *dir_,
+                                   " > /dev/null")
+                          .c_str()) != 0) {
+        return absl::InternalError("tests/tls/make-certs.sh failed");
+      }
       args.push_back("--tls_cert=" + *dir_ + "/server.pem");
       args.push_back("--tls_key=" + *dir_ + "/server.key");
       connection_->tls_ca_file = *dir_ + "/ca.pem";
@@ -142,22 +155,25 @@ class ServerTest : public ::testing::Test {
       WriteFile(access,
                 "credential { identity: \"ci\" role: ADMIN token: "
                 "\"integration-admin-token-7c1e\" }\n");
-      ASSERT_EQ(chmod(access.c_str(), 0600), 0);
+      if (chmod(access.c_str(), 0600) != 0)
+        return absl::InternalError(absl::StrCat("chmod ", access));
       WriteFile(*dir_ + "/admin.token", "integration-admin-token-7c1e\n");
       args.push_back("--access_file=" + access);
       connection_->token_file = *dir_ + "/admin.token";
     } else if (!mode.empty() && mode != "tls") {
-      FAIL() << "DIVERLINK_TEST_TRANSPORT: \"" << mode
-             << "\" is not tls or mtls";
+      return absl::InvalidArgumentError(absl::StrCat(
+          "DIVERLINK_TEST_TRANSPORT: \"", mode, "\" is not tls or mtls"));
     }
-    auto server = testing::ServerProcess::Start(args);
-    ASSERT_TRUE(server.ok()) << server.status();
-    server_ = server->release();
-    connection_->address = server_->address();
+    return testing::ServerProcess::Start(args);
   }
   static void TearDownTestSuite() {
-    EXPECT_EQ(server_->Stop(), 0) << server_->Log();
+    if (server_ != nullptr) {
+      EXPECT_EQ(server_->Stop(), 0) << server_->Log();
+    }
     delete server_;
+    server_ = nullptr;
+    delete startup_error_;
+    startup_error_ = nullptr;
     delete connection_;
     delete dir_;
   }
@@ -171,6 +187,7 @@ class ServerTest : public ::testing::Test {
   }
 
   void SetUp() override {
+    ASSERT_EQ(startup_error_, nullptr) << "diverlinkd: " << *startup_error_;
     channel_ = Channel();
     stub_ = v1::DiverLink::NewStub(channel_);
   }
@@ -234,6 +251,7 @@ class ServerTest : public ::testing::Test {
 
   static std::string* dir_;
   static testing::ServerProcess* server_;
+  static std::string* startup_error_;  // Null once the server runs.
   static client::ConnectionOptions* connection_;
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::DiverLink::Stub> stub_;
@@ -241,6 +259,7 @@ class ServerTest : public ::testing::Test {
 
 std::string* ServerTest::dir_ = nullptr;
 testing::ServerProcess* ServerTest::server_ = nullptr;
+std::string* ServerTest::startup_error_ = nullptr;
 client::ConnectionOptions* ServerTest::connection_ = nullptr;
 
 TEST_F(ServerTest, SixInstructionsComeBackStructuredAndInOrder) {

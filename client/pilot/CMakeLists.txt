@@ -27,8 +27,8 @@ add_library(diverlink_pilot STATIC session_link.cc pilot.cc sim_world.cc closed_
 target_include_directories(diverlink_pilot PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_pilot
   PUBLIC diverlink_pilot_control diverlink_pilot_config diverlink_client diverlink_frame_source
-         diverlink_results_log diverlink_sim ${OpenCV_LIBS} absl::synchronization
-  PRIVATE diverlink_common absl::strings absl::str_format diverlink_warnings)
+         diverlink_results_log diverlink_sim ${OpenCV_LIBS} diverlink_common
+  PRIVATE absl::strings absl::str_format diverlink_warnings)
 
 # The robot links: UDP JSON always, ROS 1 when built with it.
 include(udp.cmake)

@@ -129,12 +129,12 @@ absl::Status Run() {
   if (!channel.ok()) return channel.status();
   // Guards the controller: the control thread ticks it while the capture
   // thread feeds it results and these callbacks tell it of the link.
-  absl::Mutex brain_mu;
+  Mutex brain_mu;
   SessionLink session(
       *channel, OpenRequestFor(config), policy,
       [&events, &brain, &brain_mu](const v1::SessionOpened& opened) {
         {
-          absl::MutexLock lock(&brain_mu);
+          MutexLock lock(&brain_mu);
           brain.OnSessionOpened(opened.resumed());
         }
         events.Event(
@@ -145,7 +145,7 @@ absl::Status Run() {
       },
       [&events, &brain, &brain_mu](const absl::Status& why) {
         {
-          absl::MutexLock lock(&brain_mu);
+          MutexLock lock(&brain_mu);
           brain.OnLinkDropped();
         }
         events.Failure(absl::Now(), "link_dropped", why);

@@ -70,7 +70,7 @@ void PilotLog::Event(absl::Time time, const std::string& kind,
   const std::string line = absl::StrCat(
       "{\"time\":\"", TimeText(time), "\",\"event\":", JsonString(kind),
       fields.empty() ? "" : ",", fields, "}\n");
-  absl::MutexLock lock(&mu_);
+  MutexLock lock(&mu_);
   if (!quiet_) std::fputs(line.c_str(), stderr);
   if (file_ != nullptr) {
     std::fputs(line.c_str(), file_);
@@ -132,13 +132,10 @@ bool Snapshotter::Offer(const Activity& activity, double interval_s,
   return true;
 }
 
-absl::StatusOr<LiveSummary> RunLive(const PilotConfig& config,
-                                    client::FrameSource& source,
-                                    SessionLink& session,
-                                    Controller& controller, absl::Mutex& mu,
-                                    AquaLink& link, PilotLog& log,
-                                    client::ResultsLog* results,
-                                    const std::atomic<bool>& stop) {
+absl::StatusOr<LiveSummary> RunLive(
+    const PilotConfig& config, client::FrameSource& source,
+    SessionLink& session, Controller& controller, Mutex& mu, AquaLink& link,
+    PilotLog& log, client::ResultsLog* results, const std::atomic<bool>& stop) {
   std::atomic<bool> done{false};
   const absl::Duration period = absl::Seconds(1.0 / config.control_rate_hz());
 
@@ -148,7 +145,7 @@ absl::StatusOr<LiveSummary> RunLive(const PilotConfig& config,
     while (!done.load()) {
       AquaCommand command;
       {
-        absl::MutexLock lock(&mu);
+        MutexLock lock(&mu);
         command = controller.Tick(absl::Now());
       }
       if (absl::Status s = link.Send(command); !s.ok()) {
@@ -167,7 +164,7 @@ absl::StatusOr<LiveSummary> RunLive(const PilotConfig& config,
     // Leave the robot hovering.
     AquaCommand hover;
     {
-      absl::MutexLock lock(&mu);
+      MutexLock lock(&mu);
       hover = controller.Stop(absl::Now());
     }
     link.Send(hover).IgnoreError();
@@ -214,7 +211,7 @@ absl::StatusOr<LiveSummary> RunLive(const PilotConfig& config,
     Activity activity;
     double interval;
     {
-      absl::MutexLock lock(&mu);
+      MutexLock lock(&mu);
       controller.OnResult(*result, absl::Now());
       activity = controller.activity();
       interval = controller.parameters().Get("snapshot_interval_s");

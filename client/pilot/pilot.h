@@ -17,7 +17,6 @@
 #include <vector>
 
 #include "absl/status/status.h"
-#include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "client/frame_source.h"
 #include "client/pilot/aqua_link.h"
@@ -26,6 +25,7 @@
 #include "client/pilot/pilot_config.pb.h"
 #include "client/pilot/session_link.h"
 #include "client/results_log.h"
+#include "common/mutex.h"
 #include "diverlink/v1/diverlink.pb.h"
 
 namespace diverlink::pilot {
@@ -62,7 +62,7 @@ class PilotLog : public InstructionExecutor::Listener {
 
  private:
   PilotLog(std::FILE* file, bool quiet) : file_(file), quiet_(quiet) {}
-  absl::Mutex mu_;
+  Mutex mu_;
   std::FILE* file_;
   bool quiet_;
 };
@@ -107,7 +107,7 @@ absl::StatusOr<LiveSummary> RunLive(const PilotConfig& config,
                                     client::FrameSource& source,
                                     SessionLink& session,
                                     Controller& controller,
-                                    absl::Mutex& controller_mu, AquaLink& link,
+                                    Mutex& controller_mu, AquaLink& link,
                                     PilotLog& log, client::ResultsLog* results,
                                     const std::atomic<bool>& stop);
 

@@ -340,6 +340,10 @@ class InstallTest(unittest.TestCase):
                 subprocess.run(["ldd", binary], capture_output=True, text=True,
                                check=True).stdout, re.M))
             for library in needed:
+                # A sanitizer build's runtime (libasan8, libtsan2, ...) is
+                # no part of the image, which holds a release build.
+                if re.match(r"lib(a|t|ub|l)san\.so", library):
+                    continue
                 package = self.package_of(resolved[library])
                 if package not in provided and not self.in_base(package):
                     missing.setdefault(package, []).append(program)

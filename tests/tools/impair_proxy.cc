@@ -21,7 +21,6 @@
 #include <deque>
 #include <fstream>
 #include <memory>
-#include <mutex>
 #include <random>
 #include <string>
 #include <thread>
@@ -30,8 +29,8 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/strings/numbers.h"
-#include "absl/synchronization/mutex.h"
 #include "absl/time/clock.h"
+#include "common/mutex.h"
 
 ABSL_FLAG(std::string, target, "127.0.0.1:50051", "Where to forward to.");
 ABSL_FLAG(std::string, listen, "127.0.0.1:0",
@@ -68,11 +67,11 @@ class Pipe {
                             absl::GetFlag(FLAGS_jitter_ms))(random_);
       // Bytes keep their order: no chunk overtakes the one before it.
       last_due = std::max(last_due, absl::Now() + absl::Milliseconds(ms));
-      absl::MutexLock lock(&mu_);
+      diverlink::MutexLock lock(&mu_);
       chunks_.push_back(Chunk{last_due, std::string(buffer, n)});
     }
     {
-      absl::MutexLock lock(&mu_);
+      diverlink::MutexLock lock(&mu_);
       done_ = true;
     }
     writer.join();
@@ -86,11 +85,11 @@ class Pipe {
     for (;;) {
       Chunk chunk;
       {
-        absl::MutexLock lock(&mu_);
+        diverlink::MutexLock lock(&mu_);
         auto ready = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
           return !chunks_.empty() || done_;
         };
-        mu_.Await(absl::Condition(&ready));
+        mu_.Await(ready);
         if (chunks_.empty()) return;
         chunk = std::move(chunks_.front());
         chunks_.pop_front();
@@ -114,7 +113,7 @@ class Pipe {
   const int from_;
   const int to_;
   std::mt19937 random_;
-  absl::Mutex mu_;
+  diverlink::Mutex mu_;
   std::deque<Chunk> chunks_ ABSL_GUARDED_BY(mu_);
   bool done_ ABSL_GUARDED_BY(mu_) = false;
 };
@@ -168,13 +167,13 @@ int main(int argc, char** argv) {
     std::ofstream(absl::GetFlag(FLAGS_port_file))
         << ntohs(addr.sin_port) << "\n";
   }
-  std::mutex live_mu;
+  diverlink::Mutex live_mu;
   std::vector<int> live;  // Sockets of the connections now open.
   if (const double every = absl::GetFlag(FLAGS_cut_every_s); every > 0) {
     std::thread([&, every] {
       for (;;) {
         absl::SleepFor(absl::Seconds(every));
-        std::lock_guard<std::mutex> lock(live_mu);
+        diverlink::MutexLock lock(&live_mu);
         std::fprintf(stderr, "diverlink-impair: cutting %zu connections\n",
                      live.size() / 2);
         for (int fd : live) shutdown(fd, SHUT_RDWR);
@@ -192,7 +191,7 @@ int main(int argc, char** argv) {
     setsockopt(client, IPPROTO_TCP, TCP_NODELAY, &one, sizeof(one));
     setsockopt(server, IPPROTO_TCP, TCP_NODELAY, &one, sizeof(one));
     {
-      std::lock_guard<std::mutex> lock(live_mu);
+      diverlink::MutexLock lock(&live_mu);
       live.push_back(client);
       live.push_back(server);
     }
@@ -201,7 +200,7 @@ int main(int argc, char** argv) {
       std::thread back([&] { down.Run(); });
       up.Run();
       back.join();
-      std::lock_guard<std::mutex> lock(live_mu);
+      diverlink::MutexLock lock(&live_mu);
       live.erase(
           std::remove_if(live.begin(), live.end(),
                          [&](int fd) { return fd == client || fd == server; }),
