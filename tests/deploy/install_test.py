@@ -339,11 +339,11 @@ class InstallTest(unittest.TestCase):
                 r"^\s*(\S+) => (/\S+)",
                 subprocess.run(["ldd", binary], capture_output=True, text=True,
                                check=True).stdout, re.M))
+            if any(re.match(r"lib(a|t|ub|l)san\.so", lib) for lib in needed):
+                # The image holds a release build; a sanitizer build links
+                # its runtime and, without --as-needed, more besides.
+                self.skipTest("a sanitizer build, not what the image holds")
             for library in needed:
-                # A sanitizer build's runtime (libasan8, libtsan2, ...) is
-                # no part of the image, which holds a release build.
-                if re.match(r"lib(a|t|ub|l)san\.so", library):
-                    continue
                 package = self.package_of(resolved[library])
                 if package not in provided and not self.in_base(package):
                     missing.setdefault(package, []).append(program)
