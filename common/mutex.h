@@ -38,10 +38,11 @@ class ABSL_LOCKABLE Mutex {
   void Lock() ABSL_EXCLUSIVE_LOCK_FUNCTION() { mu_.lock(); }
 
   // Wakes the threads waiting in Await, which re-check their conditions.
+  // Notified before unlocking: a woken waiter may destroy this mutex (a
+  // Notification on its stack) as soon as it can lock it.
   void Unlock() ABSL_UNLOCK_FUNCTION() {
-    const bool wake = waiters_ > 0;
+    if (waiters_ > 0) changed_.notify_all();
     mu_.unlock();
-    if (wake) changed_.notify_all();
   }
 
   // Blocks until `condition()` is true. The lock is released while waiting
