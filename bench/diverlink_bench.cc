@@ -4,10 +4,11 @@
 // starts (the binary beside it, on a free loopback port).
 //
 //   diverlink-bench load [--sessions=32] [--fps=10] [--seconds=20]
-//                        [--aligned] [--analysis_slots=K]
+//                        [--aligned] [--analysis_slots=K] [--nogestures]
 //       N sessions, each on its own connection, stream 640x480 JPEG frames
 //       rendered by the sim at F frames/s (paced by the clock, not by the
-//       results), with the server's default detectors on. Each session's
+//       results), with the server's default detectors on (--nogestures:
+//       the default diver detector alone). Each session's
 //       camera starts at its own random point of the frame interval, as
 //       independent robots' cameras do; --aligned starts them all at once,
 //       so that every frame interval begins with a burst of N. Reports
@@ -54,6 +55,9 @@ ABSL_FLAG(double, fps, 10, "load: frames per second per session.");
 ABSL_FLAG(double, seconds, 20, "load: how long each session streams.");
 ABSL_FLAG(bool, aligned, false,
           "load: every session's camera ticks at the same instant.");
+ABSL_FLAG(bool, gestures, true,
+          "load: run the server's default gesture recognizer too (false: "
+          "the diver detector alone).");
 ABSL_FLAG(uint32_t, seed, 1, "load: seed of the cameras' random phases.");
 ABSL_FLAG(int, analysis_slots, 0,
           "load: the server's analysis_slots (0: its default).");
@@ -121,6 +125,10 @@ v1::StreamSessionRequest OpenRequest(const std::string& id) {
   v1::StreamSessionRequest request;
   request.mutable_open()->set_session_id(id);
   request.mutable_open()->mutable_robot()->set_robot_id(id);
+  if (!absl::GetFlag(FLAGS_gestures)) {
+    request.mutable_open()->mutable_pipelines()->set_gesture_recognizer(
+        v1::GESTURE_RECOGNIZER_NONE);
+  }
   return request;
 }
 
@@ -135,6 +143,10 @@ v1::StreamSessionRequest FrameRequest(uint64_t sequence,
   return request;
 }
 
+double Milliseconds(const google::protobuf::Duration& d) {
+  return d.seconds() * 1e3 + d.nanos() / 1e6;
+}
+
 struct SessionTally {
   int64_t sent = 0;
   int64_t results = 0;
@@ -142,6 +154,8 @@ struct SessionTally {
   int64_t reordered = 0;
   bool failed = false;
   std::vector<double> latency_ms;
+  // The server's own stage timings (v1::Timings), per result.
+  std::vector<double> decode_ms, detect_ms, gestures_ms, server_ms;
 };
 
 // Streams frames due from `first_due` on, 1/fps apart.
@@ -185,9 +199,18 @@ void StreamOne(const std::string& address, const std::string& id,
     tally.dropped += r.dropped_frames();
     tally.latency_ms.push_back(
         absl::ToDoubleMilliseconds(now - sent_at[r.sequence()]));
+    tally.decode_ms.push_back(Milliseconds(r.timings().image_decode()));
+    tally.detect_ms.push_back(Milliseconds(r.timings().diver_detection()));
+    tally.gestures_ms.push_back(
+        Milliseconds(r.timings().gesture_recognition()));
+    tally.server_ms.push_back(Milliseconds(r.timings().total()));
   }
   writer.join();
   if (!stream->Finish().ok()) tally.failed = true;
+}
+
+void Append(const std::vector<double>& from, std::vector<double>& to) {
+  to.insert(to.end(), from.begin(), from.end());
 }
 
 double Percentile(std::vector<double> v, double p) {
@@ -233,25 +256,34 @@ int Load(testing::ServerProcess& server) {
     all.dropped += t.dropped;
     all.reordered += t.reordered;
     failed += t.failed;
-    all.latency_ms.insert(all.latency_ms.end(), t.latency_ms.begin(),
-                          t.latency_ms.end());
+    Append(t.latency_ms, all.latency_ms);
+    Append(t.decode_ms, all.decode_ms);
+    Append(t.detect_ms, all.detect_ms);
+    Append(t.gestures_ms, all.gestures_ms);
+    Append(t.server_ms, all.server_ms);
   }
   const int64_t lost = all.sent - all.results - all.dropped;
   std::printf(
-      "load: %d sessions x %.0f frames/s for %.0f s (640x480 JPEG, default "
-      "detectors, cameras %s)\n"
+      "load: %d sessions x %.0f frames/s for %.0f s (640x480 JPEG, %s, "
+      "cameras %s)\n"
       "  sent %lld, results %lld (%.1f/s), dropped by the server %lld "
       "(%.1f %%), lost %lld, out of order %lld, failed streams %d\n"
       "  latency send-to-result: p50 %.1f ms, p99 %.1f ms, max %.1f ms\n"
+      "  server stages, p50 (wall clock): decode %.2f ms, diver detection "
+      "%.2f ms, gestures %.2f ms; arrival to result %.1f ms\n"
       "  server: CPU %.2f cores, RSS %ld MB (peak %ld MB)\n",
       sessions, fps, absl::ToDoubleSeconds(duration),
+      absl::GetFlag(FLAGS_gestures) ? "default detectors"
+                                    : "default diver detector, no gestures",
       aligned ? "ticking together" : "at random phases",
       static_cast<long long>(all.sent), static_cast<long long>(all.results),
       all.results / wall_s, static_cast<long long>(all.dropped),
       all.sent > 0 ? 100.0 * all.dropped / all.sent : 0.0,
       static_cast<long long>(lost), static_cast<long long>(all.reordered),
       failed, Percentile(all.latency_ms, 0.5), Percentile(all.latency_ms, 0.99),
-      Percentile(all.latency_ms, 1.0), (after.cpu_s - before.cpu_s) / wall_s,
+      Percentile(all.latency_ms, 1.0), Percentile(all.decode_ms, 0.5),
+      Percentile(all.detect_ms, 0.5), Percentile(all.gestures_ms, 0.5),
+      Percentile(all.server_ms, 0.5), (after.cpu_s - before.cpu_s) / wall_s,
       after.rss_kb / 1024, after.peak_rss_kb / 1024);
   return lost == 0 && all.reordered == 0 && failed == 0 ? 0 : 1;
 }

@@ -53,14 +53,24 @@ absl::Status OnnxNetwork::Forward(const cv::Mat& bgr) {
         absl::StrCat(model_->description.name(), ": needs a BGR8 image"));
   }
   // The training preprocessing (training/train_diver.py, train_gesture.py):
-  // area resize, then the channel order, then (value - mean) * scale.
-  cv::resize(bgr, resized_, input_size_, 0, 0, cv::INTER_AREA);
-  if (model_->description.channel_order() == CHANNEL_ORDER_RGB)
-    cv::cvtColor(resized_, resized_, cv::COLOR_BGR2RGB);
-  resized_.convertTo(converted_, CV_32F);
-  cv::subtract(converted_, mean_, converted_);
-  cv::multiply(converted_, scale_, converted_);
-  cv::dnn::blobFromImage(converted_, blob_);
+  // area resize, then the channel order, then (value - mean) * scale, into
+  // one NCHW float image in a single pass.
+  resizer_.Resize(bgr, input_size_, resized_);
+  const bool rgb = model_->description.channel_order() == CHANNEL_ORDER_RGB;
+  const int plane = input_size_.area();
+  blob_.create({1, 3, input_size_.height, input_size_.width}, CV_32F);
+  for (int c = 0; c < 3; ++c) {
+    const int from = rgb ? 2 - c : c;  // The decoded image is BGR.
+    const float mean = static_cast<float>(mean_[c]);
+    const float scale = static_cast<float>(scale_[c]);
+    float* out = blob_.ptr<float>() + static_cast<ptrdiff_t>(c) * plane;
+    for (int y = 0; y < input_size_.height; ++y) {
+      const uchar* in = resized_.ptr<uchar>(y) + from;
+      for (int x = 0; x < input_size_.width; ++x) {
+        *out++ = (static_cast<float>(in[3 * x]) - mean) * scale;
+      }
+    }
+  }
   try {
     net_.setInput(blob_);
     net_.forward(outputs_, output_names_);

@@ -22,6 +22,7 @@
 #include "absl/status/statusor.h"
 #include "opencv2/core.hpp"
 #include "opencv2/dnn.hpp"
+#include "perception/area_resize.h"
 #include "perception/detector_model.pb.h"
 
 namespace diverlink::perception {
@@ -73,8 +74,9 @@ class OnnxNetwork {
   std::vector<std::string> output_names_;
   cv::Size input_size_;
   cv::Scalar mean_, scale_;
+  AreaResizer resizer_;
   // Reused buffers.
-  cv::Mat resized_, converted_, blob_;
+  cv::Mat resized_, blob_;
   std::vector<cv::Mat> outputs_;
 };
 
