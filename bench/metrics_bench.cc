@@ -30,14 +30,19 @@ v1::FrameResult TypicalResult() {
 }
 
 void BM_RecordResult(benchmark::State& state) {
-  ServerMetrics metrics([] { return ServerMetrics::SessionCounts{}; });
+  ServerMetrics metrics([] { return ServerMetrics::SessionCounts{}; },
+                        [] { return 0; });
   const v1::FrameResult result = TypicalResult();
   for (auto _ : state) metrics.RecordResult(result);
 }
 BENCHMARK(BM_RecordResult);
 
 void BM_Render(benchmark::State& state) {
-  ServerMetrics metrics([] { return ServerMetrics::SessionCounts{3, 1}; });
+  ServerMetrics metrics(
+      [] {
+        return ServerMetrics::SessionCounts{3, 1};
+      },
+      [] { return 2; });
   const v1::FrameResult result = TypicalResult();
   for (int i = 0; i < 1000; ++i) metrics.RecordResult(result);
   size_t bytes = 0;

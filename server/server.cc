@@ -202,16 +202,16 @@ DiverLinkServer::DiverLinkServer(const ServerOptions& options,
                                  SessionDefaults defaults,
                                  std::unique_ptr<const AccessPolicy> access)
     : options_(options),
+      analysis_slots_(AnalysisSlots(options)),
       access_(std::move(access)),
       registry_(defaults, options.max_sessions,
                 options.max_sessions_per_identity, options.session_ttl),
-      metrics_([this] { return registry_.CountByState(); }),
-      service_(registry_, defaults, AnalysisSlots(options), metrics_,
-               access_.get()) {
-  LOG_INFO("analysing up to ", AnalysisSlots(options),
-           " frames at a time with ", options.perception_threads,
-           " OpenCV thread", options.perception_threads == 1 ? "" : "s",
-           " each");
+      metrics_([this] { return registry_.CountByState(); },
+               [this] { return service_.FramesAwaitingAnalysis(); }),
+      service_(registry_, defaults, analysis_slots_, metrics_, access_.get()) {
+  LOG_INFO("analysing up to ", analysis_slots_, " frames at a time with ",
+           options.perception_threads, " OpenCV thread",
+           options.perception_threads == 1 ? "" : "s", " each");
 }
 
 absl::StatusOr<std::unique_ptr<DiverLinkServer>> DiverLinkServer::Start(

@@ -62,6 +62,7 @@ class DiverLinkServer {
   void ReapLoop();
 
   const ServerOptions options_;
+  const int analysis_slots_;  // options_.analysis_slots, 0 worked out.
   const std::unique_ptr<const AccessPolicy> access_;  // Null: no auth.
   SessionRegistry registry_;
   ServerMetrics metrics_;

@@ -44,7 +44,8 @@ constexpr char kOpenedHelp[] = "Streams that opened a session, or resumed one.";
 
 }  // namespace
 
-ServerMetrics::ServerMetrics(std::function<SessionCounts()> sessions)
+ServerMetrics::ServerMetrics(std::function<SessionCounts()> sessions,
+                             std::function<int()> awaiting_analysis)
     : active_streams_(
           registry_.AddGauge("diverlink_active_streams",
                              "StreamSession and WatchSession calls running.")),
@@ -92,6 +93,10 @@ ServerMetrics::ServerMetrics(std::function<SessionCounts()> sessions)
   registry_.AddGaugeFunction(
       "diverlink_sessions", "Live sessions, by whether a stream is attached.",
       {{"state", "detached"}}, [sessions] { return sessions().detached; });
+  registry_.AddGaugeFunction(
+      "diverlink_frames_awaiting_analysis",
+      "Frames waiting for an analysis slot (server setting analysis_slots).",
+      {}, [awaiting_analysis] { return awaiting_analysis(); });
   registry_
       .AddGauge("diverlink_build_info", "The server's version.",
                 {{"version", DIVERLINK_VERSION}})

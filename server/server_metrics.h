@@ -25,8 +25,10 @@ class ServerMetrics {
     int detached = 0;
   };
 
-  // `sessions` counts the live sessions at each render.
-  explicit ServerMetrics(std::function<SessionCounts()> sessions);
+  // At each render, `sessions` counts the live sessions and
+  // `awaiting_analysis` the frames waiting for an analysis slot.
+  ServerMetrics(std::function<SessionCounts()> sessions,
+                std::function<int()> awaiting_analysis);
 
   ServerMetrics(const ServerMetrics&) = delete;
   ServerMetrics& operator=(const ServerMetrics&) = delete;

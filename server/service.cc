@@ -3,6 +3,7 @@
 #include "server/service.h"
 
 #include <atomic>
+#include <optional>
 #include <string>
 #include <thread>
 #include <utility>
@@ -178,7 +179,11 @@ grpc::Status DiverLinkService::StreamSession(
   while (writing && frames.Pop(arrival, dropped)) {
     v1::FrameResult* result = response.mutable_result();
     if (arrival.request.has_frame()) {
-      AnalysisGate::Pass pass = analysis_gate_.Enter();
+      // Only an image is analysed; a frame of client tokens goes straight
+      // to the decoder.
+      std::optional<AnalysisGate::Pass> pass;
+      if (arrival.request.frame().has_image())
+        pass.emplace(analysis_gate_.Enter());
       session.ProcessFrame(arrival.request.frame(), arrival.received, dropped,
                            *result);
     } else {

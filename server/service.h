@@ -37,6 +37,9 @@ class DiverLinkService final : public v1::DiverLink::Service {
   // streams are refused with UNAVAILABLE.
   void StartDraining() { draining_.store(true); }
 
+  // Frames waiting now for one of the analysis slots.
+  int FramesAwaitingAnalysis() { return analysis_gate_.Waiting(); }
+
   // Waits until no stream or watch handler runs, or until `deadline`;
   // returns whether none runs.
   bool WaitForStreamsToEnd(absl::Time deadline);

@@ -147,6 +147,7 @@ TEST_F(MetricsEndpointTest, CountsWhatAStreamDid) {
   const std::string idle = Scrape();
   EXPECT_EQ(Sample(idle, "diverlink_frames_received_total"), 0);
   EXPECT_EQ(Sample(idle, "diverlink_sessions{state=\"attached\"}"), 0);
+  EXPECT_EQ(Sample(idle, "diverlink_frames_awaiting_analysis"), 0);
   EXPECT_EQ(
       Sample(idle, "diverlink_build_info{version=\"" DIVERLINK_VERSION "\"}"),
       1);
