@@ -99,6 +99,11 @@ void AreaResizer::Resize(const cv::Mat& src, cv::Size size, cv::Mat& dst) {
     cv::resize(src, dst, size, 0, 0, cv::INTER_AREA);
     return;
   }
+  if (src.datastart == dst.datastart) {  // dst.create would free src.
+    const cv::Mat copy = src.clone();
+    Resize(copy, size, dst);
+    return;
+  }
   const int channels = src.channels();
   Plan(src.size(), size, channels);
   dst.create(size, src.type());

@@ -23,10 +23,10 @@ namespace diverlink::perception {
 
 class AreaResizer {
  public:
-  // dst = cv::resize(src, dst, size, 0, 0, cv::INTER_AREA), `src` not
-  // aliasing `dst`. Where cv::resize is already fast, or the image is not
-  // 8-bit, this is cv::resize itself: a size not smaller than `src` on both
-  // axes, or whole-number factors on both.
+  // dst = cv::resize(src, dst, size, 0, 0, cv::INTER_AREA); `dst` may be
+  // `src`. Where cv::resize is already fast, or the image is not 8-bit,
+  // this is cv::resize itself: a size not smaller than `src` on both axes,
+  // or whole-number factors on both.
   void Resize(const cv::Mat& src, cv::Size size, cv::Mat& dst);
 
  private:

@@ -6,16 +6,30 @@
 # Label "heavy": long sim runs that the sanitizer suites leave out.
 # Label "transport": copies of a suite over another transport, which the
 # ThreadSanitizer suite leaves out.
+#
+# DIVERLINK_TEST_SLOWDOWN: how many times slower than a release build the
+# code under test runs here (the sanitizer presets set it). Every timeout
+# below is stretched by it, and so is the time the tests give the code
+# they run (tests/slowdown.h): a sanitizer's slowdown is no bug.
+set(DIVERLINK_TEST_SLOWDOWN 1 CACHE STRING
+    "How many times slower than a release build the tests' code runs")
+function(diverlink_timeout out seconds)
+  math(EXPR scaled "${seconds} * ${DIVERLINK_TEST_SLOWDOWN}")
+  set(${out} ${scaled} PARENT_SCOPE)
+endfunction()
+
 function(diverlink_test name source)
   cmake_parse_arguments(ARG "" "REQUIRES_FIXTURE;TIMEOUT" "LABELS" ${ARGN})
   if(NOT ARG_TIMEOUT)
     set(ARG_TIMEOUT 120)
   endif()
+  diverlink_timeout(ARG_TIMEOUT ${ARG_TIMEOUT})
   add_executable(${name} ${source})
   target_link_libraries(${name} PRIVATE ${ARG_UNPARSED_ARGUMENTS} GTest::gtest_main GTest::gmock diverlink_warnings)
   target_compile_definitions(${name} PRIVATE
     DIVERLINK_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    DIVERLINK_BINARY_DIR="${PROJECT_BINARY_DIR}")
+    DIVERLINK_BINARY_DIR="${PROJECT_BINARY_DIR}"
+    DIVERLINK_TEST_SLOWDOWN=${DIVERLINK_TEST_SLOWDOWN})
   set(fixture)
   if(ARG_REQUIRES_FIXTURE)
     set(fixture FIXTURES_REQUIRED ${ARG_REQUIRES_FIXTURE})
@@ -54,10 +68,11 @@ target_compile_options(server_integration_test PRIVATE -Wno-restrict)
 # Its ServerTest suite again over TLS, and over mTLS with tokens. Label
 # "transport": the ThreadSanitizer suite leaves these copies out, since what
 # they add is gRPC's own TLS code, which TSan cannot check (tests/tsan.supp).
+diverlink_timeout(transport_timeout 120)
 foreach(transport tls mtls)
   gtest_discover_tests(server_integration_test TEST_PREFIX "${transport}." TEST_FILTER "ServerTest.*"
                        DISCOVERY_TIMEOUT 60
-                       PROPERTIES TIMEOUT 120 ENVIRONMENT DIVERLINK_TEST_TRANSPORT=${transport}
+                       PROPERTIES TIMEOUT ${transport_timeout} ENVIRONMENT DIVERLINK_TEST_TRANSPORT=${transport}
                                   FIXTURES_REQUIRED training_exports LABELS transport)
 endforeach()
 
@@ -67,7 +82,8 @@ add_test(NAME e2e_test
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/e2e/e2e_test.py
                  --server=$<TARGET_FILE:diverlinkd>
                  --proto_root=${PROJECT_SOURCE_DIR}/proto)
-set_tests_properties(e2e_test PROPERTIES TIMEOUT 180)
+diverlink_timeout(e2e_timeout 180)
+set_tests_properties(e2e_test PROPERTIES TIMEOUT ${e2e_timeout})
 
 # The shipped example config parses and holds exactly the built-in defaults.
 diverlink_test(options_test options_test.cc diverlink_server diverlink_test_support)
@@ -91,7 +107,8 @@ add_test(NAME training_test
          COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/training/tests/training_test.py
                  --synth=$<TARGET_FILE:diverlink-synth>
                  --export_dir=${PROJECT_BINARY_DIR}/training-smoke)
-set_tests_properties(training_test PROPERTIES TIMEOUT 300 FIXTURES_SETUP training_exports)
+diverlink_timeout(training_timeout 300)
+set_tests_properties(training_test PROPERTIES TIMEOUT ${training_timeout} FIXTURES_SETUP training_exports)
 diverlink_test(onnx_detector_test onnx_detector_test.cc diverlink_perception REQUIRES_FIXTURE training_exports)
 # The crop classifier (the gesture CNN), against the same smoke run.
 diverlink_test(onnx_classifier_test onnx_classifier_test.cc diverlink_perception REQUIRES_FIXTURE training_exports)
@@ -162,7 +179,8 @@ add_test(NAME deploy_static_test
 add_test(NAME install_test
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/install_test.py
                  --repo=${PROJECT_SOURCE_DIR} --build=${PROJECT_BINARY_DIR})
-set_tests_properties(install_test PROPERTIES TIMEOUT 300)
+diverlink_timeout(install_timeout 300)
+set_tests_properties(install_test PROPERTIES TIMEOUT ${install_timeout})
 
 # Marker cards: the deck, the printable sheet read back, cards as hands, the
 # rule between cards and hands; then the six test instructions shown as

@@ -73,6 +73,15 @@ TEST(AreaResizeTest, ReadsARegionOfALargerImage) {
   EXPECT_LE(Differences(expected, got), 10);
 }
 
+TEST(AreaResizeTest, ResizesAnImageIntoItself) {
+  cv::Mat image = Noise({640, 480}, CV_8UC3, 5);
+  cv::Mat expected;
+  cv::resize(image, expected, {160, 128}, 0, 0, cv::INTER_AREA);
+  AreaResizer resizer;
+  resizer.Resize(image, {160, 128}, image);
+  EXPECT_LE(Differences(expected, image), 2000);
+}
+
 TEST(AreaResizeTest, ReplansWhenTheSizesChange) {
   AreaResizer resizer;
   cv::Mat got, expected;

@@ -26,6 +26,7 @@
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "tests/server_process.h"
+#include "tests/slowdown.h"
 
 namespace diverlink {
 namespace {
@@ -112,6 +113,13 @@ bool SameResult(const v1::FrameResult& live, const v1::FrameResult& batch,
 }
 
 TEST(BatchTest, AReRunOfARecordedDiveMatchesTheLiveRunFrameByFrame) {
+  if (testing::kSlowdown > 1) {
+    // The live run plays a video at its own timestamps, which no setting
+    // slows down: a build this much slower skips most frames, leaving too
+    // few to compare. The release suite runs it.
+    GTEST_SKIP() << "a video in real time under a " << testing::kSlowdown
+                 << "x slower build";
+  }
   const std::string video = RenderedVideo();
   const std::string dir = testing::MakeTempDir();
   // A queue deep enough that the batch's window of 2 never makes the server

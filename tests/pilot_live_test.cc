@@ -27,6 +27,7 @@
 #include "sim/renderer.h"
 #include "sim/simulation.h"
 #include "tests/server_process.h"
+#include "tests/slowdown.h"
 
 namespace diverlink {
 namespace {
@@ -127,11 +128,23 @@ class UdpRobot {
 };
 
 // diverlink-pilot with `args`, on a thread of its own until it exits.
+// The pilot's flag for a config whose folder cameras play at 10 frames/s,
+// slowed down as much as this build is (tests/slowdown.h): footage played
+// in real time must leave the server the time it needs per frame.
+std::string CameraRate() {
+  const std::string path = testing::MakeTempDir() + "/camera.textproto";
+  std::ofstream(path) << "camera { fps: " << 10.0 / testing::kSlowdown
+                      << " }\n";
+  return "--config=" + path;
+}
+
+// The pilot, at CameraRate(), on its own thread.
 class PilotRun {
  public:
   explicit PilotRun(std::vector<std::string> args)
-      : thread_([this, args] {
-          exit_ = testing::RunToExit(kPilot, args, absl::Seconds(120));
+      : thread_([this, args = WithCameraRate(std::move(args))] {
+          exit_ = testing::RunToExit(kPilot, args,
+                                     absl::Seconds(120) * testing::kSlowdown);
           done_ = true;
         }) {}
   ~PilotRun() { Join(); }
@@ -142,6 +155,12 @@ class PilotRun {
   }
 
  private:
+  static std::vector<std::string> WithCameraRate(
+      std::vector<std::string> args) {
+    args.push_back(CameraRate());
+    return args;
+  }
+
   std::atomic<bool> done_{false};
   testing::ExitResult exit_{};
   std::thread thread_;
@@ -200,8 +219,9 @@ TEST(PilotLiveTest, ADryRunOnFootageStreamsEveryFrameAndSaysWhatItSaw) {
   const testing::ExitResult exit = testing::RunToExit(
       kPilot,
       {"--server=" + (*server)->address(), "--camera=dir:" + frames,
-       "--link=none", "--session_id=dry-run", "--log=" + log, "--quiet"},
-      absl::Seconds(60));
+       "--link=none", "--session_id=dry-run", "--log=" + log, "--quiet",
+       CameraRate()},
+      absl::Seconds(60) * testing::kSlowdown);
   ASSERT_EQ(exit.exit_code, 0) << exit.log;
   EXPECT_THAT(exit.log, HasSubstr("12 frames streamed (0 skipped while "
                                   "behind), 12 results, diver seen in "));

@@ -14,6 +14,7 @@
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "tests/server_process.h"
+#include "tests/slowdown.h"
 
 namespace diverlink::pilot {
 namespace {
@@ -96,7 +97,7 @@ TEST(PilotSessionLinkTest, WhileTheServerIsGoneSendsFailFastAndSayWhen) {
   ASSERT_TRUE(server.ok()) << server.status();
   ReconnectPolicy policy;
   policy.initial = absl::Seconds(30);  // No retry during the test.
-  policy.open_timeout = absl::Milliseconds(500);
+  policy.open_timeout = absl::Milliseconds(500) * testing::kSlowdown;
   SessionLink link(grpc::CreateChannel((*server)->address(),
                                        grpc::InsecureChannelCredentials()),
                    Open(""), policy, nullptr, nullptr);

@@ -34,6 +34,7 @@
 #include "sim/renderer.h"
 #include "sim/simulation.h"
 #include "tests/server_process.h"
+#include "tests/slowdown.h"
 
 namespace diverlink {
 namespace {
@@ -836,7 +837,8 @@ TEST_F(ServerTest, AFloodOfFramesIsThinnedLatestFrameWinsAndEveryDropIsTold) {
 // then waits for a resume like any dropped robot's, its decoder kept.
 TEST_F(ServerTest, AStreamsDeadlineEndsItAndTheSessionWaitsForAResume) {
   grpc::ClientContext context;
-  context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(1)));
+  context.set_deadline(
+      absl::ToChronoTime(absl::Now() + absl::Seconds(1) * testing::kSlowdown));
   auto stream = stub_->StreamSession(&context);
   v1::StreamSessionRequest request;
   request.mutable_open()->set_session_id("deadline");
@@ -1318,7 +1320,7 @@ TEST(ServerLimitsTest, SessionCapGivesResourceExhaustedAtOpen) {
   auto r = open_streams[0]->Send(maker.Next(&kStop));
   ASSERT_TRUE(r.ok());
   EXPECT_EQ(r->status().code(), 0);
-  EXPECT_EQ((*server)->Stop(), 0);
+  EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
 }
 
 TEST(ServerLimitsTest, DetachedSessionExpiresAfterItsTtlAndIsFreed) {
@@ -1350,7 +1352,7 @@ TEST(ServerLimitsTest, DetachedSessionExpiresAfterItsTtlAndIsFreed) {
   EXPECT_FALSE((*again)->opened().resumed());
   EXPECT_EQ((*again)->opened().session().decoder().accepted_tokens_size(), 0);
   again->reset();
-  EXPECT_EQ((*server)->Stop(), 0);
+  EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
   EXPECT_THAT((*server)->Log(), HasSubstr("freed 1 expired session"));
 }
 
@@ -1375,7 +1377,7 @@ TEST(ServerLimitsTest, UnixSocketServesLikeTcp) {
   }
   EXPECT_THAT(texts, ElementsAre("STOP HOVER GO"));
   s->reset();
-  EXPECT_EQ((*server)->Stop(), 0);
+  EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
 }
 
 TEST(ServerLimitsTest, SigtermEndsStreamsWithUnavailableAndExitsCleanly) {
@@ -1549,7 +1551,7 @@ TEST(GestureDetectorTest, DetectorSessionReportsHandsOfTheDetector) {
             v1::GESTURE_RECOGNIZER_REGION_CNN);
   stream->reset();
   region->reset();
-  EXPECT_EQ((*server)->Stop(), 0);
+  EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
 }
 
 TEST(GestureDetectorTest, BadGestureDetectorStopsTheServerNamingTheSetting) {
