@@ -18,7 +18,10 @@ presets=("$@")
 "$root/deploy/bootstrap.sh"
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$root/tests/tsan.supp"
+# ignore_noninstrumented_modules: an access that an interceptor (memcpy,
+# free) makes for one of Debian's uninstrumented libraries is theirs, not
+# diverlink's; TSan cannot see those libraries' own synchronisation.
+export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:ignore_noninstrumented_modules=1:suppressions=$root/tests/tsan.supp"
 for preset in "${presets[@]}"; do
   case "$preset" in
     asan) skip=heavy ;;

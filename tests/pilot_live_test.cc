@@ -15,6 +15,7 @@
 #include <atomic>
 #include <fstream>
 #include <iterator>
+#include <regex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -209,8 +210,11 @@ TEST(PilotLiveTest, PlaysAFolderAndCommandsAtTheControlRate) {
 }
 
 // Footage without a robot (the demo on a user's own video): every frame is
-// streamed and answered, and the closing line says what the server saw.
-TEST(PilotLiveTest, ADryRunOnFootageStreamsEveryFrameAndSaysWhatItSaw) {
+// streamed and answered, or skipped and counted as such, and the closing
+// line says what the server saw. (A frame is skipped when the pilot is
+// behind the footage's clock, e.g. on the first, while the server warms
+// up: how often is wall-clock timing, which no test asserts.)
+TEST(PilotLiveTest, ADryRunOnFootageAccountsForEveryFrameAndSaysWhatItSaw) {
   const std::string frames = RenderedFolder(12);
   ASSERT_FALSE(frames.empty());
   auto server = testing::ServerProcess::Start({});
@@ -223,8 +227,18 @@ TEST(PilotLiveTest, ADryRunOnFootageStreamsEveryFrameAndSaysWhatItSaw) {
        CameraRate()},
       absl::Seconds(60) * testing::kSlowdown);
   ASSERT_EQ(exit.exit_code, 0) << exit.log;
-  EXPECT_THAT(exit.log, HasSubstr("12 frames streamed (0 skipped while "
-                                  "behind), 12 results, diver seen in "));
+  std::smatch summary;
+  ASSERT_TRUE(std::regex_search(
+      exit.log, summary,
+      std::regex(R"((\d+) frames streamed \((\d+) skipped while behind\), )"
+                 R"((\d+) results, diver seen in )")))
+      << exit.log;
+  const int streamed = std::stoi(summary[1]);
+  const int skipped = std::stoi(summary[2]);
+  const int results = std::stoi(summary[3]);
+  EXPECT_EQ(streamed + skipped, 12) << exit.log;
+  EXPECT_GE(streamed, 1) << exit.log;
+  EXPECT_EQ(results, streamed) << exit.log;
   EXPECT_THAT(exit.log, HasSubstr("instructions []"));
   EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
 }
