@@ -139,11 +139,11 @@ std::string CameraRate() {
   return "--config=" + path;
 }
 
-// The pilot, at CameraRate(), on its own thread.
+// The pilot on its own thread.
 class PilotRun {
  public:
   explicit PilotRun(std::vector<std::string> args)
-      : thread_([this, args = WithCameraRate(std::move(args))] {
+      : thread_([this, args] {
           exit_ = testing::RunToExit(kPilot, args,
                                      absl::Seconds(120) * testing::kSlowdown);
           done_ = true;
@@ -156,12 +156,6 @@ class PilotRun {
   }
 
  private:
-  static std::vector<std::string> WithCameraRate(
-      std::vector<std::string> args) {
-    args.push_back(CameraRate());
-    return args;
-  }
-
   std::atomic<bool> done_{false};
   testing::ExitResult exit_{};
   std::thread thread_;
@@ -178,7 +172,7 @@ TEST(PilotLiveTest, PlaysAFolderAndCommandsAtTheControlRate) {
   const std::string log = testing::MakeTempDir() + "/pilot.jsonl";
   PilotRun pilot({"--server=" + (*server)->address(), "--camera=dir:" + frames,
                   robot.LinkFlag(), "--session_id=live-test", "--log=" + log,
-                  "--quiet"});
+                  "--quiet", CameraRate()});
   while (!pilot.done()) robot.Receive();
   const testing::ExitResult& exit = pilot.Join();
   while (robot.Receive()) {  // The last commands may still be queued.
@@ -258,7 +252,7 @@ TEST(PilotLiveTest, AKilledServerMeansHoverThenTheRobotReconnectsByItself) {
   const std::string log = testing::MakeTempDir() + "/pilot.jsonl";
   PilotRun pilot({"--server=" + address, "--camera=dir:" + frames,
                   robot.LinkFlag(), "--session_id=fault-test", "--log=" + log,
-                  "--quiet"});
+                  "--quiet", CameraRate()});
   const std::vector<std::string>& commands = robot.commands;
   // Following: wait for a command that moves the robot.
   while (!pilot.done() && (commands.empty() || !Moving(commands.back()))) {
@@ -317,6 +311,8 @@ TEST(PilotLiveTest, ABadLinkWithCutsKeepsStreamingAndHoversWhileDown) {
        "--rate_kbit=2000", "--cut_every_s=8"});
   ASSERT_TRUE(proxy.ok()) << proxy.status();
   const std::string log = testing::MakeTempDir() + "/pilot.jsonl";
+  // At the camera's own 10 frames/s whatever the build: the point is a
+  // camera faster than the link.
   PilotRun pilot({"--server=" + (*proxy)->address(), "--camera=dir:" + frames,
                   robot.LinkFlag(), "--session_id=bad-link", "--log=" + log});
   while (!pilot.done()) robot.Receive();
