@@ -13,8 +13,6 @@
 #include "benchmark/benchmark.h"
 #include "opencv2/core/utility.hpp"
 #include "opencv2/imgcodecs.hpp"
-#include "opencv2/imgproc.hpp"
-#include "perception/area_resize.h"
 #include "perception/builtin_models.h"
 #include "perception/onnx_detector.h"
 #include "sim/renderer.h"
@@ -101,31 +99,6 @@ void BM_JpegDecodeOnly(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_JpegDecodeOnly)->Unit(benchmark::kMillisecond);
-
-// The compact model's input resize alone: OpenCV's general INTER_AREA
-// path, and the AreaResizer the networks use (perception/area_resize.h).
-void BM_ResizeToInputOpenCv(benchmark::State& state) {
-  cv::setNumThreads(1);
-  const cv::Mat decoded = cv::imdecode(Jpeg(), cv::IMREAD_COLOR);
-  cv::Mat resized;
-  for (auto _ : state) {
-    cv::resize(decoded, resized, {160, 128}, 0, 0, cv::INTER_AREA);
-    benchmark::DoNotOptimize(resized.data);
-  }
-}
-BENCHMARK(BM_ResizeToInputOpenCv)->Unit(benchmark::kMicrosecond);
-
-void BM_ResizeToInputAreaResizer(benchmark::State& state) {
-  cv::setNumThreads(1);
-  const cv::Mat decoded = cv::imdecode(Jpeg(), cv::IMREAD_COLOR);
-  perception::AreaResizer resizer;
-  cv::Mat resized;
-  for (auto _ : state) {
-    resizer.Resize(decoded, {160, 128}, resized);
-    benchmark::DoNotOptimize(resized.data);
-  }
-}
-BENCHMARK(BM_ResizeToInputAreaResizer)->Unit(benchmark::kMicrosecond);
 
 void BM_PaperDecodeAndDetect(benchmark::State& state) {
   cv::setNumThreads(1);

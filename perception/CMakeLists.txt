@@ -39,7 +39,7 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${DEFAULT_MARKER_
 configure_file(builtin_marker_deck.cc.in ${CMAKE_CURRENT_BINARY_DIR}/builtin_marker_deck.cc @ONLY)
 
 add_library(diverlink_perception STATIC
-  area_resize.cc image_decoder.cc mdpm.cc mdpm_detector.cc box_tracker.cc detector_outputs.cc onnx_detector.cc onnx_network.cc onnx_classifier.cc
+  image_decoder.cc mdpm.cc mdpm_detector.cc box_tracker.cc detector_outputs.cc onnx_detector.cc onnx_network.cc onnx_classifier.cc
   gesture_recognizer.cc hand_regions.cc region_gesture_recognizer.cc detector_gesture_recognizer.cc
   markers.cc ${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc ${CMAKE_CURRENT_BINARY_DIR}/builtin_contour_bank.cc
   ${CMAKE_CURRENT_BINARY_DIR}/builtin_marker_deck.cc)

@@ -55,7 +55,7 @@ absl::Status OnnxNetwork::Forward(const cv::Mat& bgr) {
   // The training preprocessing (training/train_diver.py, train_gesture.py):
   // area resize, then the channel order, then (value - mean) * scale, into
   // one NCHW float image in a single pass.
-  resizer_.Resize(bgr, input_size_, resized_);
+  cv::resize(bgr, resized_, input_size_, 0, 0, cv::INTER_AREA);
   const bool rgb = model_->description.channel_order() == CHANNEL_ORDER_RGB;
   const int plane = input_size_.area();
   blob_.create({1, 3, input_size_.height, input_size_.width}, CV_32F);

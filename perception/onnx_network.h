@@ -22,7 +22,6 @@
 #include "absl/status/statusor.h"
 #include "opencv2/core.hpp"
 #include "opencv2/dnn.hpp"
-#include "perception/area_resize.h"
 #include "perception/detector_model.pb.h"
 
 namespace diverlink::perception {
@@ -74,7 +73,6 @@ class OnnxNetwork {
   std::vector<std::string> output_names_;
   cv::Size input_size_;
   cv::Scalar mean_, scale_;
-  AreaResizer resizer_;
   // Reused buffers.
   cv::Mat resized_, blob_;
   std::vector<cv::Mat> outputs_;

@@ -44,7 +44,6 @@ endfunction()
 diverlink_test(grammar_test grammar_test.cc diverlink_fsm)
 diverlink_test(decoder_test decoder_test.cc diverlink_fsm)
 diverlink_test(image_decoder_test image_decoder_test.cc diverlink_perception)
-diverlink_test(area_resize_test area_resize_test.cc diverlink_perception)
 
 # Support for tests that run the real server: a test-only copy of the
 # reflection proto, and a harness that runs diverlinkd.
