@@ -128,7 +128,6 @@ class UdpRobot {
   int port_ = 0;
 };
 
-// diverlink-pilot with `args`, on a thread of its own until it exits.
 // The pilot's flag for a config whose folder cameras play at 10 frames/s,
 // slowed down as much as this build is (tests/slowdown.h): footage played
 // in real time must leave the server the time it needs per frame.
@@ -139,7 +138,7 @@ std::string CameraRate() {
   return "--config=" + path;
 }
 
-// The pilot on its own thread.
+// diverlink-pilot with `args`, on a thread of its own until it exits.
 class PilotRun {
  public:
   explicit PilotRun(std::vector<std::string> args)
