@@ -38,7 +38,11 @@ function(diverlink_test name source)
   if(ARG_LABELS)
     set(labels LABELS ${ARG_LABELS})
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${ARG_TIMEOUT} ${fixture} ${labels})
+  # NO_PRETTY_VALUES: every parameterized suite names its cases; CMake 3.25
+  # would append gtest's printout of the parameter (raw bytes, with
+  # addresses that change from build to build) to a named case.
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 NO_PRETTY_VALUES
+                       PROPERTIES TIMEOUT ${ARG_TIMEOUT} ${fixture} ${labels})
 endfunction()
 
 diverlink_test(grammar_test grammar_test.cc diverlink_fsm)
@@ -70,7 +74,7 @@ target_compile_options(server_integration_test PRIVATE -Wno-restrict)
 diverlink_timeout(transport_timeout 120)
 foreach(transport tls mtls)
   gtest_discover_tests(server_integration_test TEST_PREFIX "${transport}." TEST_FILTER "ServerTest.*"
-                       DISCOVERY_TIMEOUT 60
+                       DISCOVERY_TIMEOUT 60 NO_PRETTY_VALUES
                        PROPERTIES TIMEOUT ${transport_timeout} ENVIRONMENT DIVERLINK_TEST_TRANSPORT=${transport}
                                   FIXTURES_REQUIRED training_exports LABELS transport)
 endforeach()

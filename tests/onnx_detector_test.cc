@@ -7,6 +7,7 @@
 
 #include "perception/onnx_detector.h"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -94,6 +95,13 @@ std::string SmokeExport(const std::string& name) {
   return std::string(DIVERLINK_BINARY_DIR) + "/training-smoke/" + name;
 }
 
+// A case's name: the export's, as a test name may spell it.
+std::string ExportName(const ::testing::TestParamInfo<const char*>& info) {
+  std::string name = info.param;
+  std::replace(name.begin(), name.end(), '-', '_');
+  return name;
+}
+
 class ExportedArchitectureTest : public ::testing::TestWithParam<const char*> {
 };
 
@@ -106,7 +114,8 @@ TEST_P(ExportedArchitectureTest, MatchesPyTorch) {
 
 INSTANTIATE_TEST_SUITE_P(Architectures, ExportedArchitectureTest,
                          ::testing::Values("compact", "paper", "ssd", "yolo",
-                                           "gesture-detector"));
+                                           "gesture-detector"),
+                         ExportName);
 
 // A lab's own model through the generic adapter, end to end: the layout
 // examples' hand-set weights score each cell of an 8 x 6 grid (80 px cells
@@ -161,7 +170,7 @@ TEST_P(LayoutExampleTest, FindsBrightRectanglesAndNothingInTheDark) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Layouts, LayoutExampleTest,
-                         ::testing::Values("ssd", "yolo"));
+                         ::testing::Values("ssd", "yolo"), ExportName);
 
 TEST(OnnxDetectorTest, ShippedModelFindsNothingInEmptyWaterAndIsStateless) {
   absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> model =
