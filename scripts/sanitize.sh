@@ -4,11 +4,13 @@
 # each: asan (AddressSanitizer with its leak checker, and
 # UndefinedBehaviorSanitizer) and tsan (ThreadSanitizer, with the
 # suppressions of tests/tsan.supp for Debian's uninstrumented libraries).
-# Any report fails the test it comes from. Tests labelled "heavy" (the
-# closed loop's long sim run) are left to the release suite: under a
-# sanitizer it would take many minutes and exercise no code the others do
-# not. The tsan suite also leaves out the "transport" copies of the server
-# suite (over TLS and mTLS): what they add is gRPC's own code.
+# Any report fails the test it comes from. scripts/test.sh (CI) ends with
+# this. Tests labelled "heavy" (the closed loop's 190 s of sim) are left to
+# the release suite: under a sanitizer it takes 8 minutes or more and runs
+# no code the others do not. The tsan suite also leaves out the
+# "transport" copies of the server suite (over TLS and mTLS): what they add
+# is gRPC's own code. Both pass under the sanitizers when run by hand
+# (docs/reliability.md says how).
 #
 #   scripts/sanitize.sh [asan|tsan ...]    (default: both)
 set -euo pipefail
