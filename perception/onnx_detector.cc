@@ -113,21 +113,9 @@ absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> MakeDetectorModel(
                      OutputsOf(layout), " outputs, the network has ",
                      names.size(), " (", absl::StrJoin(names, ", "), ")"));
   }
-  for (const std::string& name : names) {
-    if (!net->HasLayer(name)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          model->source, ": output_names: the network has no output \"", name,
-          "\""));
-    }
-  }
   if (layout == OUTPUT_LAYOUT_CLASSIFIER) {
     // A classifier's output size does not depend on the image: check it on
-    // a grey one now rather than at the first hand.
-    const cv::Mat grey(d.input_height(), d.input_width(), CV_8UC3,
-                       cv::Scalar::all(128));
-    if (absl::Status s = net->Forward(grey); !s.ok())
-      return absl::InvalidArgumentError(
-          absl::StrCat(model->source, ": ", s.message()));
+    // the grey image Create ran rather than at the first hand.
     const cv::Mat& out = net->outputs()[0];
     if (out.total() != static_cast<size_t>(d.class_names_size())) {
       return absl::InvalidArgumentError(

@@ -21,7 +21,25 @@ absl::StatusOr<OnnxNetwork> OnnxNetwork::Create(
     }
     net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
     net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
-    return OnnxNetwork(std::move(model), std::move(net));
+    OnnxNetwork network(model, std::move(net));
+    for (const std::string& name : network.output_names()) {
+      if (!network.HasLayer(name)) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            model->source, ": output_names: the network has no output \"", name,
+            "\""));
+      }
+    }
+    // OpenCV sets a network up (allocates and fuses its layers) on its first
+    // pass. Doing that here, on a grey image, spares a stream's first frame
+    // the wait, and refuses a network that cannot run at its input size.
+    const DetectorModel& d = model->description;
+    const cv::Mat grey(d.input_height(), d.input_width(), CV_8UC3,
+                       cv::Scalar::all(128));
+    if (absl::Status s = network.Forward(grey); !s.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(model->source, ": ", s.message()));
+    }
+    return network;
   } catch (const cv::Exception& e) {
     return absl::InvalidArgumentError(
         absl::StrCat(model->source, ": OpenCV cannot read ",

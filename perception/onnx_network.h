@@ -36,8 +36,11 @@ struct LoadedDetectorModel {
 class OnnxNetwork {
  public:
   // Builds OpenCV's network from the model's bytes (OpenCV's own CPU
-  // backend). INVALID_ARGUMENT naming the model's source when OpenCV cannot
-  // read them.
+  // backend) and runs it once on a grey image of its input size, so that
+  // the first real image pays no set-up; outputs() holds that run's.
+  // INVALID_ARGUMENT naming the model's source when OpenCV cannot read the
+  // bytes, the network lacks an output the description names, or it cannot
+  // run.
   static absl::StatusOr<OnnxNetwork> Create(
       std::shared_ptr<const LoadedDetectorModel> model);
 
