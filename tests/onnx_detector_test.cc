@@ -17,6 +17,7 @@
 #include "opencv2/core.hpp"
 #include "opencv2/imgproc.hpp"
 #include "perception/builtin_models.h"
+#include "perception/onnx_network.h"
 
 namespace diverlink::perception {
 namespace {
@@ -188,6 +189,33 @@ TEST(OnnxDetectorTest, ShippedModelFindsNothingInEmptyWaterAndIsStateless) {
   const cv::Mat grey(480, 640, CV_8UC1, cv::Scalar(0));
   EXPECT_EQ((*detector)->Detect(grey, absl::Now()).status().code(),
             absl::StatusCode::kInvalidArgument);
+}
+
+// A network is set up (run once, on grey) when it is built, not on its
+// first image: its outputs are there already, one per name. That run may
+// change no later answer: an image's outputs do not depend on what the
+// network saw before.
+TEST(OnnxNetworkTest, CreateRunsTheNetworkOnceAndAnswersKeepNoState) {
+  absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> model =
+      LoadDetectorModel(kShippedModel);
+  ASSERT_TRUE(model.ok()) << model.status();
+  absl::StatusOr<OnnxNetwork> network = OnnxNetwork::Create(*model);
+  ASSERT_TRUE(network.ok()) << network.status();
+  ASSERT_EQ(network->outputs().size(), network->output_names().size());
+  for (const cv::Mat& out : network->outputs()) EXPECT_GT(out.total(), 0u);
+
+  cv::Mat frame(480, 640, CV_8UC3), other(480, 640, CV_8UC3);
+  cv::randu(frame, 0, 256);
+  cv::randu(other, 0, 256);
+  ASSERT_TRUE(network->Forward(frame).ok());
+  std::vector<cv::Mat> first;
+  for (const cv::Mat& out : network->outputs()) first.push_back(out.clone());
+  ASSERT_TRUE(network->Forward(other).ok());
+  ASSERT_TRUE(network->Forward(frame).ok());
+  for (size_t i = 0; i < first.size(); ++i) {
+    EXPECT_EQ(cv::norm(first[i], network->outputs()[i], cv::NORM_INF), 0.0)
+        << network->output_names()[i];
+  }
 }
 
 TEST(BuiltinModelTest, TheShippedModelIsCompiledInUnchanged) {
