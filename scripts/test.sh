@@ -7,7 +7,7 @@
 # (scripts/sanitize.sh). Tests that need ../shared skip when it is absent.
 # A stage that fails ends the run.
 #
-#   scripts/test.sh                   # everything (about 50 minutes on 2 cores)
+#   scripts/test.sh                   # everything (48 minutes on 2 cores)
 #   scripts/test.sh --no-sanitizers   # the release suite and the fuzz pass only
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
