@@ -2,6 +2,10 @@
 # Google Benchmark measurements (no pass/fail thresholds): see README.md and
 # ../docs/benchmarks.md.
 
+# Frames the benchmarks share, rendered by the sim.
+add_library(diverlink_bench_frames STATIC frames.cc)
+target_link_libraries(diverlink_bench_frames PUBLIC diverlink_sim ${OpenCV_LIBS} PRIVATE diverlink_warnings)
+
 # The instruction decoder alone. The observation stream comes from the
 # client's scripted session so that it matches what the server benchmarks
 # and the demo stream.
@@ -12,6 +16,7 @@ target_link_libraries(decoder_bench PRIVATE diverlink_fsm diverlink_client bench
 # The gRPC server in process, on loopback; its own main() starts the server.
 add_executable(stream_bench stream_bench.cc)
 target_link_libraries(stream_bench PRIVATE diverlink_server diverlink_client diverlink_api_proto
+                      diverlink_bench_frames
                       benchmark::benchmark absl::strings absl::time Threads::Threads
                       diverlink_warnings)
 
@@ -21,7 +26,7 @@ target_link_libraries(sim_bench PRIVATE diverlink_sim benchmark::benchmark diver
 
 # The MDPM diver tracker on rendered frames.
 add_executable(mdpm_bench mdpm_bench.cc)
-target_link_libraries(mdpm_bench PRIVATE diverlink_perception diverlink_sim benchmark::benchmark
+target_link_libraries(mdpm_bench PRIVATE diverlink_perception diverlink_eval diverlink_sim benchmark::benchmark
                       diverlink_warnings)
 
 # The Kalman box tracker, 1-3 detections per frame.
@@ -31,7 +36,7 @@ target_link_libraries(box_tracker_bench PRIVATE diverlink_perception benchmark::
 
 # The ONNX diver detectors, JPEG decode included.
 add_executable(detector_bench detector_bench.cc)
-target_link_libraries(detector_bench PRIVATE diverlink_perception diverlink_sim benchmark::benchmark
+target_link_libraries(detector_bench PRIVATE diverlink_perception diverlink_bench_frames benchmark::benchmark
                       diverlink_warnings)
 
 add_executable(gesture_bench gesture_bench.cc)

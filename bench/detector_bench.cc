@@ -10,37 +10,15 @@
 #include <string>
 #include <vector>
 
+#include "bench/frames.h"
 #include "benchmark/benchmark.h"
 #include "opencv2/core/utility.hpp"
 #include "opencv2/imgcodecs.hpp"
 #include "perception/builtin_models.h"
 #include "perception/onnx_detector.h"
-#include "sim/renderer.h"
-#include "sim/simulation.h"
 
 namespace diverlink {
 namespace {
-
-// A 640x480 pool frame with a diver, as the robot's camera sends it.
-const std::vector<uchar>& Jpeg() {
-  static const std::vector<uchar>* jpeg = [] {
-    sim::Scenario s;
-    s.set_preset("pool");
-    s.set_seed(17);
-    s.set_frames(1);
-    s.mutable_camera()->mutable_position()->set_z(-1.8f);
-    sim::Swimmer* sw = s.add_swimmer();
-    sw->mutable_start()->set_y(3.0f);
-    sw->mutable_start()->set_z(-1.5f);
-    auto simulation = sim::Simulation::Create(s);
-    sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
-    auto* out = new std::vector<uchar>;
-    cv::imencode(".jpg", renderer.Render(simulation->At(0), 0, nullptr), *out,
-                 {cv::IMWRITE_JPEG_QUALITY, 90});
-    return out;
-  }();
-  return *jpeg;
-}
 
 std::unique_ptr<perception::OnnxDetector> Detector(
     const absl::StatusOr<
@@ -60,11 +38,13 @@ std::unique_ptr<perception::OnnxDetector> Detector(
 
 void Run(benchmark::State& state, perception::OnnxDetector& detector,
          bool decode) {
-  const cv::Mat decoded = cv::imdecode(Jpeg(), cv::IMREAD_COLOR);
+  const cv::Mat decoded =
+      cv::imdecode(bench::PoolDiverJpeg(), cv::IMREAD_COLOR);
   int64_t found = 0;
   for (auto _ : state) {
     const cv::Mat image =
-        decode ? cv::imdecode(Jpeg(), cv::IMREAD_COLOR) : decoded;
+        decode ? cv::imdecode(bench::PoolDiverJpeg(), cv::IMREAD_COLOR)
+               : decoded;
     auto detections = detector.Detect(image, absl::Now());
     found += detections.ok() && !detections->empty();
   }
@@ -95,7 +75,8 @@ BENCHMARK(BM_CompactDetectOnly)->Unit(benchmark::kMillisecond);
 void BM_JpegDecodeOnly(benchmark::State& state) {
   cv::setNumThreads(1);
   for (auto _ : state) {
-    benchmark::DoNotOptimize(cv::imdecode(Jpeg(), cv::IMREAD_COLOR));
+    benchmark::DoNotOptimize(
+        cv::imdecode(bench::PoolDiverJpeg(), cv::IMREAD_COLOR));
   }
 }
 BENCHMARK(BM_JpegDecodeOnly)->Unit(benchmark::kMillisecond);

@@ -3,11 +3,13 @@
 // MDPM tracker speed on one core at 640x480 with p = 10 (the issue's
 // target: >= 1000 frames/s), on rendered frames of a swimming diver, for
 // the intensity feature, for a flipper colour range and for the relative
-// intensity evidence chosen on val.
+// intensity evidence chosen on val (eval::ChosenRule, so that the bench
+// times what docs/mdpm.md reports).
 
 #include <vector>
 
 #include "benchmark/benchmark.h"
+#include "eval/mdpm_eval.h"
 #include "perception/mdpm.h"
 #include "sim/renderer.h"
 #include "sim/simulation.h"
@@ -41,11 +43,7 @@ void BM_MdpmProcess(benchmark::State& state) {
   if (state.range(0) == 1) {
     params.colour = *perception::FlipperColourPreset("black");
   } else if (state.range(0) == 2) {
-    // The configuration chosen on val (docs/mdpm.md).
-    params.relative = true;
-    params.min_departure = 3;
-    params.box_spread = 3;
-    params.threshold = 125;
+    params = eval::ParamsFor(eval::ChosenRule(), "");
   } else {
     // Dark windows: the black fins against the bright pool floor.
     params.range_high = 100;
@@ -61,7 +59,7 @@ void BM_MdpmProcess(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations());
   state.counters["detections"] = static_cast<double>(detections);
   state.SetLabel(state.range(0) == 1   ? "640x480, p=10, colour range"
-                 : state.range(0) == 2 ? "640x480, p=10, relative intensity"
+                 : state.range(0) == 2 ? "640x480, p=10, chosen on val"
                                        : "640x480, p=10, intensity");
 }
 BENCHMARK(BM_MdpmProcess)

@@ -1,10 +1,10 @@
 // SPDX-License-Identifier: Apache-2.0
 //
-// End-to-end StreamSession measurements against an in-process diverlinkd
+// End-to-end measurements against an in-process diverlinkd
 // (server::DiverLinkServer, a real gRPC server on 127.0.0.1, default options
-// otherwise), started once for the process. Frames carry client tokens only
-// (no image), so this measures gRPC, the session and the decoder, not image
-// decoding or any detector.
+// otherwise), started once for the process. The streams' frames carry
+// client tokens only (no image), so they measure gRPC, the session and the
+// decoder, not image decoding or any detector.
 //
 //   BM_TokenStreamRoundTrip    one session, lockstep Send() of one frame at
 //                              a time; p50/p99 round-trip latency and frames/s.
@@ -14,6 +14,11 @@
 //                              a writer and a reader thread per session;
 //                              checks that no result is lost or reordered
 //                              and that the instructions decode.
+//   BM_AnalyzeImage            one AnalyzeImage call at a time with a
+//                              640x480 JPEG of a diver (the only benchmark
+//                              here that decodes an image and runs the
+//                              detectors): the server's default pipelines,
+//                              and the diver detector alone.
 //
 // The server's log lines go to stderr; run with 2>/dev/null to hide them.
 
@@ -31,6 +36,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
+#include "bench/frames.h"
 #include "benchmark/benchmark.h"
 #include "client/scripted_session.h"
 #include "client/session_stream.h"
@@ -429,6 +435,46 @@ void BM_SixteenSessionsAt30Fps(benchmark::State& state) {
 }
 BENCHMARK(BM_SixteenSessionsAt30Fps)
     ->Iterations(1)
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
+
+// One AnalyzeImage call per iteration, waiting for each answer (as a tool
+// that checks single images does). Arg 0: the server's default pipelines
+// (the CNN diver detector and region-selection gestures); 1: the diver
+// detector alone.
+void BM_AnalyzeImage(benchmark::State& state) {
+  auto stub = v1::DiverLink::NewStub(NewChannel());
+  v1::AnalyzeImageRequest request;
+  const std::vector<uint8_t>& jpeg = PoolDiverJpeg();
+  request.mutable_image()->set_encoding(v1::Image::JPEG);
+  request.mutable_image()->set_data(jpeg.data(), jpeg.size());
+  if (state.range(0) == 1) {
+    request.mutable_pipelines()->set_gesture_recognizer(
+        v1::GESTURE_RECOGNIZER_NONE);
+  }
+  int64_t with_diver = 0;
+  for (auto _ : state) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() +
+                         std::chrono::seconds(10));
+    v1::AnalyzeImageResponse response;
+    const grpc::Status status =
+        stub->AnalyzeImage(&context, request, &response);
+    if (!status.ok()) {
+      state.SkipWithError(
+          absl::StrCat("AnalyzeImage: ", status.error_message()).c_str());
+      return;
+    }
+    with_diver += response.divers_size() > 0;
+  }
+  state.counters["with_diver"] =
+      static_cast<double>(with_diver) / static_cast<double>(state.iterations());
+  state.SetLabel(state.range(0) == 0 ? "default pipelines"
+                                     : "diver detector only");
+}
+BENCHMARK(BM_AnalyzeImage)
+    ->Arg(0)
+    ->Arg(1)
     ->UseRealTime()
     ->Unit(benchmark::kMillisecond);
 
