@@ -10,8 +10,8 @@ target_link_libraries(diverlink_access PUBLIC diverlink_access_proto absl::statu
                       absl::strings PRIVATE diverlink_common OpenSSL::Crypto diverlink_warnings)
 
 add_library(diverlink_server STATIC
-  analysis_gate.cc convert.cc frame_queue.cc log.cc metrics.cc metrics_endpoint.cc options.cc server.cc
-  server_metrics.cc service.cc session.cc session_registry.cc watch_queue.cc)
+  analysis_gate.cc convert.cc frame_queue.cc log.cc metrics.cc metrics_endpoint.cc options.cc pipeline_cache.cc
+  server.cc server_metrics.cc service.cc session.cc session_registry.cc watch_queue.cc)
 target_include_directories(diverlink_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_server
   PUBLIC diverlink_api_proto diverlink_access diverlink_fsm diverlink_perception gRPC::grpc++

@@ -29,8 +29,12 @@ grpc::Status Draining() {
 }
 
 // One image has no history to track over: its boxes are reported as found.
-SessionDefaults Untracked(SessionDefaults defaults) {
+// Each call builds a session; its pipelines are kept for the next call, as
+// many sets as calls may analyse at once.
+SessionDefaults ForAnalysis(SessionDefaults defaults, int analysis_slots) {
   defaults.track_divers = false;
+  defaults.pipeline_cache =
+      std::make_shared<PipelineCache>(static_cast<size_t>(analysis_slots));
   return defaults;
 }
 
@@ -66,7 +70,8 @@ DiverLinkService::DiverLinkService(SessionRegistry& registry,
                                    int analysis_slots, ServerMetrics& metrics,
                                    const AccessPolicy* access)
     : registry_(registry),
-      analysis_defaults_(Untracked(std::move(analysis_defaults))),
+      analysis_defaults_(
+          ForAnalysis(std::move(analysis_defaults), analysis_slots)),
       analysis_gate_(analysis_slots),
       metrics_(metrics),
       access_(access) {}

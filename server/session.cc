@@ -183,6 +183,79 @@ void SetBox(const cv::Rect2f& r, int width, int height, v1::BoundingBox& px,
   normalized.set_y_max(px.y_max() / static_cast<float>(height));
 }
 
+// What a session built from `open` runs, given its effective pipelines.
+absl::StatusOr<Pipelines> BuildPipelines(const v1::OpenSession& open,
+                                         const v1::PipelineConfig& pipelines,
+                                         const SessionDefaults& defaults) {
+  Pipelines built;
+  switch (pipelines.diver_detector()) {
+    case v1::DIVER_DETECTOR_MDPM: {
+      auto params = MdpmParamsFrom(open.pipelines().mdpm());
+      if (!params.ok()) return params.status();
+      built.diver_detector =
+          std::make_unique<perception::MdpmDiverDetector>(*params);
+      break;
+    }
+    case v1::DIVER_DETECTOR_CNN: {
+      auto cnn = perception::OnnxDetector::Create(defaults.diver_model);
+      if (!cnn.ok()) return cnn.status();
+      built.diver_detector = *std::move(cnn);
+      break;
+    }
+    default:
+      break;
+  }
+  std::unique_ptr<perception::GestureRecognizer> recognizer;
+  switch (pipelines.gesture_recognizer()) {
+    case v1::GESTURE_RECOGNIZER_REGION_CNN: {
+      auto gesture_options =
+          GestureOptionsFrom(open.pipelines().gestures(), defaults);
+      if (!gesture_options.ok()) return gesture_options.status();
+      auto region = perception::RegionGestureRecognizer::Create(
+          *std::move(gesture_options), defaults.contour_bank,
+          defaults.gesture_model);
+      if (!region.ok()) return region.status();
+      recognizer = *std::move(region);
+      break;
+    }
+    case v1::GESTURE_RECOGNIZER_DETECTOR: {
+      auto end_to_end = perception::DetectorGestureRecognizer::Create(
+          defaults.gesture_detection, defaults.gesture_detector);
+      if (!end_to_end.ok()) return end_to_end.status();
+      recognizer = *std::move(end_to_end);
+      break;
+    }
+    default:
+      break;
+  }
+  // Cards instead of hands, or before them (markers.h's PreferMarkers).
+  const v1::MarkerMode marker_mode = pipelines.marker_mode();
+  if (marker_mode == v1::MARKER_MODE_MARKERS_ONLY ||
+      marker_mode == v1::MARKER_MODE_BOTH) {
+    auto cards = std::make_unique<perception::MarkerGestureRecognizer>(
+        defaults.marker_deck, IntrinsicsOf(open.robot().camera()));
+    built.card_reader = cards.get();
+    if (!recognizer) {  // MARKERS_ONLY, or BOTH without a hand pipeline.
+      recognizer = std::move(cards);
+    } else {
+      recognizer = std::make_unique<perception::PreferMarkers>(
+          std::move(cards), std::move(recognizer));
+    }
+  }
+  built.gesture_recognizer = std::move(recognizer);
+  return built;
+}
+
+// Everything BuildPipelines builds from, as one string: sessions whose keys
+// are equal run the same pipelines.
+std::string PipelineKey(const v1::PipelineConfig& pipelines,
+                        const v1::OpenSession& open) {
+  v1::OpenSession key;
+  *key.mutable_pipelines() = pipelines;
+  *key.mutable_robot()->mutable_camera() = open.robot().camera();
+  return key.SerializeAsString();
+}
+
 }  // namespace
 
 absl::StatusOr<std::shared_ptr<Session>> Session::Create(
@@ -230,79 +303,31 @@ absl::StatusOr<std::shared_ptr<Session>> Session::Create(
     }
     if (t > absl::ZeroDuration()) options.abandon_timeout = t;
   }
-  std::unique_ptr<perception::DiverDetector> detector;
   const v1::PipelineConfig pipelines =
       EffectivePipelines(open.pipelines(), defaults);
-  switch (pipelines.diver_detector()) {
-    case v1::DIVER_DETECTOR_MDPM: {
-      auto params = MdpmParamsFrom(open.pipelines().mdpm());
-      if (!params.ok()) return params.status();
-      detector = std::make_unique<perception::MdpmDiverDetector>(*params);
-      break;
-    }
-    case v1::DIVER_DETECTOR_CNN: {
-      auto cnn = perception::OnnxDetector::Create(defaults.diver_model);
-      if (!cnn.ok()) return cnn.status();
-      detector = *std::move(cnn);
-      break;
-    }
-    default:
-      break;
+  std::string cache_key;
+  std::optional<Pipelines> built;
+  if (defaults.pipeline_cache) {
+    cache_key = PipelineKey(pipelines, open);
+    built = defaults.pipeline_cache->Take(cache_key);
   }
-  std::unique_ptr<perception::GestureRecognizer> recognizer;
-  switch (pipelines.gesture_recognizer()) {
-    case v1::GESTURE_RECOGNIZER_REGION_CNN: {
-      auto gesture_options =
-          GestureOptionsFrom(open.pipelines().gestures(), defaults);
-      if (!gesture_options.ok()) return gesture_options.status();
-      auto region = perception::RegionGestureRecognizer::Create(
-          *std::move(gesture_options), defaults.contour_bank,
-          defaults.gesture_model);
-      if (!region.ok()) return region.status();
-      recognizer = *std::move(region);
-      break;
-    }
-    case v1::GESTURE_RECOGNIZER_DETECTOR: {
-      auto end_to_end = perception::DetectorGestureRecognizer::Create(
-          defaults.gesture_detection, defaults.gesture_detector);
-      if (!end_to_end.ok()) return end_to_end.status();
-      recognizer = *std::move(end_to_end);
-      break;
-    }
-    default:
-      break;
+  if (!built) {
+    auto fresh = BuildPipelines(open, pipelines, defaults);
+    if (!fresh.ok()) return fresh.status();
+    built = *std::move(fresh);
   }
-  // Cards instead of hands, or before them (markers.h's PreferMarkers).
-  const v1::MarkerMode marker_mode = pipelines.marker_mode();
-  std::unique_ptr<perception::MarkerGestureRecognizer> cards;
-  const perception::MarkerGestureRecognizer* card_reader = nullptr;
-  if (marker_mode == v1::MARKER_MODE_MARKERS_ONLY ||
-      marker_mode == v1::MARKER_MODE_BOTH) {
-    cards = std::make_unique<perception::MarkerGestureRecognizer>(
-        defaults.marker_deck, IntrinsicsOf(open.robot().camera()));
-    card_reader = cards.get();
-    if (!recognizer) {  // MARKERS_ONLY, or BOTH without a hand pipeline.
-      recognizer = std::move(cards);
-    } else {
-      recognizer = std::make_unique<perception::PreferMarkers>(
-          std::move(cards), std::move(recognizer));
-    }
-  }
-  std::shared_ptr<Session> session(
+  return std::shared_ptr<Session>(
       new Session(std::move(id), open, std::move(grammar_name),
-                  std::move(grammar), options, std::move(detector),
-                  std::move(recognizer), defaults, now, std::move(owner)));
-  MutexLock lock(&session->mu_);
-  session->card_reader_ = card_reader;
-  return session;
+                  std::move(grammar), options, *std::move(built),
+                  std::move(cache_key), defaults, now, std::move(owner)));
 }
 
-Session::Session(
-    std::string id, const v1::OpenSession& open, std::string grammar_name,
-    std::shared_ptr<const fsm::Grammar> grammar, fsm::DecoderOptions options,
-    std::unique_ptr<perception::DiverDetector> diver_detector,
-    std::unique_ptr<perception::GestureRecognizer> gesture_recognizer,
-    const SessionDefaults& defaults, absl::Time now, std::string owner)
+Session::Session(std::string id, const v1::OpenSession& open,
+                 std::string grammar_name,
+                 std::shared_ptr<const fsm::Grammar> grammar,
+                 fsm::DecoderOptions options, Pipelines pipelines,
+                 std::string pipeline_key, const SessionDefaults& defaults,
+                 absl::Time now, std::string owner)
     : id_(std::move(id)),
       robot_(open.robot()),
       owner_(std::move(owner)),
@@ -315,9 +340,12 @@ Session::Session(
       max_preview_side_(defaults.max_preview_side),
       max_preview_fps_(defaults.max_preview_fps),
       create_time_(now),
+      pipeline_cache_(defaults.pipeline_cache),
+      pipeline_key_(std::move(pipeline_key)),
       decoder_(std::move(grammar), options),
-      diver_detector_(std::move(diver_detector)),
-      gesture_recognizer_(std::move(gesture_recognizer)) {
+      diver_detector_(std::move(pipelines.diver_detector)),
+      gesture_recognizer_(std::move(pipelines.gesture_recognizer)),
+      card_reader_(pipelines.card_reader) {
   // MDPM reports one trajectory per frame and is its own tracker; box
   // detectors on a stream get the Kalman tracker.
   if (diver_detector_ && !diver_detector_->needs_sequence() &&
@@ -327,7 +355,18 @@ Session::Session(
   }
 }
 
-Session::~Session() { Close(); }
+Session::~Session() {
+  Close();
+  if (!pipeline_cache_) return;
+  Pipelines pipelines;
+  {
+    MutexLock lock(&mu_);
+    pipelines.diver_detector = std::move(diver_detector_);
+    pipelines.gesture_recognizer = std::move(gesture_recognizer_);
+    pipelines.card_reader = card_reader_;
+  }
+  pipeline_cache_->Give(std::move(pipeline_key_), std::move(pipelines));
+}
 
 absl::Status Session::CheckFrame(const v1::Frame& frame) const {
   if (last_sequence_ && frame.sequence() <= *last_sequence_) {

@@ -35,6 +35,7 @@
 #include "perception/markers.h"
 #include "perception/onnx_detector.h"
 #include "perception/region_gesture_recognizer.h"
+#include "server/pipeline_cache.h"
 #include "server/watch_queue.h"
 
 namespace diverlink::server {
@@ -74,6 +75,10 @@ struct SessionDefaults {
   // The card deck of marker modes (null: they are refused with
   // UNIMPLEMENTED).
   std::shared_ptr<const perception::MarkerCardDeck> marker_deck;
+  // Where sessions take their pipelines from and give them back to when
+  // they end (one-image analysis); null: each session builds its own and
+  // frees them.
+  std::shared_ptr<PipelineCache> pipeline_cache;
 };
 
 class Session {
@@ -134,10 +139,9 @@ class Session {
  private:
   Session(std::string id, const v1::OpenSession& open, std::string grammar_name,
           std::shared_ptr<const fsm::Grammar> grammar,
-          fsm::DecoderOptions options,
-          std::unique_ptr<perception::DiverDetector> diver_detector,
-          std::unique_ptr<perception::GestureRecognizer> gesture_recognizer,
-          const SessionDefaults& defaults, absl::Time now, std::string owner);
+          fsm::DecoderOptions options, Pipelines pipelines,
+          std::string pipeline_key, const SessionDefaults& defaults,
+          absl::Time now, std::string owner);
 
   absl::Status CheckFrame(const v1::Frame& frame) const
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
@@ -166,6 +170,9 @@ class Session {
   const int max_preview_side_;
   const float max_preview_fps_;
   const absl::Time create_time_;
+  // With a cache, the pipelines go back to it under this key.
+  const std::shared_ptr<PipelineCache> pipeline_cache_;
+  std::string pipeline_key_;
 
   mutable Mutex mu_;
   fsm::Decoder decoder_ ABSL_GUARDED_BY(mu_);
@@ -179,8 +186,7 @@ class Session {
       ABSL_GUARDED_BY(mu_);
   // The card reader inside gesture_recognizer_ (marker modes; null
   // otherwise), for the result's marker detections.
-  const perception::MarkerGestureRecognizer* card_reader_ ABSL_GUARDED_BY(mu_) =
-      nullptr;
+  const perception::MarkerGestureRecognizer* card_reader_ ABSL_GUARDED_BY(mu_);
   std::optional<uint64_t> last_sequence_ ABSL_GUARDED_BY(mu_);
   absl::Time last_capture_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   absl::Time last_frame_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();

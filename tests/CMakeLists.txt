@@ -148,6 +148,7 @@ add_dependencies(batch_test diverlinkd diverlink-pilot diverlink-batch diverlink
 diverlink_test(mutex_test mutex_test.cc diverlink_common)
 diverlink_test(frame_queue_test frame_queue_test.cc diverlink_server)
 diverlink_test(analysis_gate_test analysis_gate_test.cc diverlink_server)
+diverlink_test(pipeline_cache_test pipeline_cache_test.cc diverlink_server)
 
 # diverlink-impair: latency, jitter, a bandwidth cap and cuts, in user space.
 add_executable(diverlink-impair tools/impair_proxy.cc)

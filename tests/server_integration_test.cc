@@ -1174,6 +1174,48 @@ TEST_F(ServerTest, AnalyzeImageFindsTheDiverInOneFrame) {
   EXPECT_GT(resp.timings().gesture_recognition().nanos(), 0);
 }
 
+// One-image analysis keeps its pipelines for the next call: a reused
+// pipeline answers as a fresh one (nothing of the previous image is kept,
+// such as the hands the region selector saw last), and a call asking for
+// other pipelines gets those.
+TEST_F(ServerTest, AnalyzeImageAnswersAlikeWithReusedPipelines) {
+  auto simulation = sim::Simulation::Create(PoolSigner(30));
+  ASSERT_TRUE(simulation.ok()) << simulation.status();
+  sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
+  const std::string first =
+      Jpeg(renderer.Render(simulation->At(5), 5, nullptr));
+  const std::string other =
+      Jpeg(renderer.Render(simulation->At(25), 25, nullptr));
+  auto analyze = [&](const std::string& jpeg, v1::GestureRecognizer gestures,
+                     v1::AnalyzeImageResponse& resp) {
+    grpc::ClientContext ctx;
+    v1::AnalyzeImageRequest req;
+    req.mutable_image()->set_encoding(v1::Image::JPEG);
+    req.mutable_image()->set_data(jpeg);
+    req.mutable_pipelines()->set_gesture_recognizer(gestures);
+    return stub_->AnalyzeImage(&ctx, req, &resp);
+  };
+  v1::AnalyzeImageResponse fresh, between, reused, no_gestures;
+  ASSERT_TRUE(analyze(first, v1::GESTURE_RECOGNIZER_UNSPECIFIED, fresh).ok());
+  ASSERT_TRUE(analyze(other, v1::GESTURE_RECOGNIZER_UNSPECIFIED, between).ok());
+  ASSERT_TRUE(analyze(first, v1::GESTURE_RECOGNIZER_UNSPECIFIED, reused).ok());
+  ASSERT_GE(fresh.divers_size(), 1);
+  ASSERT_GE(fresh.hands_size(), 1) << "the signer's hands are read";
+  fresh.clear_timings();
+  reused.clear_timings();
+  EXPECT_EQ(reused.SerializeAsString(), fresh.SerializeAsString())
+      << "fresh:\n"
+      << fresh.DebugString() << "reused:\n"
+      << reused.DebugString();
+
+  ASSERT_TRUE(analyze(first, v1::GESTURE_RECOGNIZER_NONE, no_gestures).ok());
+  EXPECT_EQ(no_gestures.hands_size(), 0);
+  EXPECT_EQ(no_gestures.timings().gesture_recognition().nanos(), 0);
+  ASSERT_EQ(no_gestures.divers_size(), fresh.divers_size());
+  EXPECT_EQ(no_gestures.divers(0).SerializeAsString(),
+            fresh.divers(0).SerializeAsString());
+}
+
 TEST_F(ServerTest, MdpmSessionGetsDiverBoxesOfASyntheticSwimmer) {
   auto simulation = sim::Simulation::Create(PoolSwimmer(45));
   ASSERT_TRUE(simulation.ok()) << simulation.status();
