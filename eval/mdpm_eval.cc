@@ -274,7 +274,7 @@ absl::Status WriteJpeg(const std::string& path, const cv::Mat& image) {
 
 const std::vector<FeatureRule>& CandidateRules() {
   // name, colour, range_low, range_high, min_share, relative,
-  // min_departure, box_spread, threshold.
+  // min_departure, box_spread, threshold, window_px.
   static const std::vector<FeatureRule> rules = {
       {"intensity, R = 0-70 (paper)", false, 0, 70, 0.2f},
       {"colour, share >= 0.2 (before)", true, 0, 70, 0.2f},
@@ -293,6 +293,20 @@ const std::vector<FeatureRule>& CandidateRules() {
        150},
       {"intensity rel. 5, spread 3, d 100", false, 0, 70, 0.2f, true, 5, 3,
        100},
+      {"20 px, rel. 3, spread 4, d 100", false, 0, 70, 0.2f, true, 3, 4, 100,
+       20},
+      {"20 px, rel. 3, spread 4, d 125", false, 0, 70, 0.2f, true, 3, 4, 125,
+       20},
+      {"20 px, rel. 3, spread 4, d 150", false, 0, 70, 0.2f, true, 3, 4, 150,
+       20},
+      {"20 px, rel. 3, spread 4, d 200", false, 0, 70, 0.2f, true, 3, 4, 200,
+       20},
+      {"24 px, rel. 3, spread 4, d 100", false, 0, 70, 0.2f, true, 3, 4, 100,
+       24},
+      {"24 px, rel. 3, spread 4, d 125", false, 0, 70, 0.2f, true, 3, 4, 125,
+       24},
+      {"24 px, rel. 3, spread 4, d 150", false, 0, 70, 0.2f, true, 3, 4, 150,
+       24},
   };
   return rules;
 }
@@ -311,6 +325,7 @@ perception::MdpmParams ParamsFor(const FeatureRule& rule,
   p.min_departure = rule.min_departure;
   p.box_spread = rule.box_spread;
   p.threshold = rule.threshold;
+  p.window_px = rule.window_px;
   if (rule.colour) {
     auto range = perception::FlipperColourPreset(colour);
     if (range.ok()) p.colour = *range;

@@ -31,8 +31,8 @@ namespace diverlink::eval {
 // share of a window's pixels inside the case's flipper colour preset; in
 // range when the intensity lies in [range_low, range_high] or the share is
 // at least min_share, or, with `relative`, when the value departs from the
-// window's running mean by min_departure; with the box spread and delta
-// (MdpmParams has each field's meaning).
+// window's running mean by min_departure; with the box spread, delta and
+// window size (MdpmParams has each field's meaning).
 struct FeatureRule {
   const char* name;
   bool colour;          // true: the fin colour's preset; false: intensity.
@@ -43,6 +43,7 @@ struct FeatureRule {
   float min_departure = 3;
   int box_spread = 0;
   float threshold = 75;
+  int window_px = 30;  // MdpmParams::window_px, at 640 px.
 };
 
 // The rules compared on val (--compare) and the one chosen there, which
@@ -50,8 +51,8 @@ struct FeatureRule {
 const std::vector<FeatureRule>& CandidateRules();
 const FeatureRule& ChosenRule();
 
-// MdpmParams at their defaults (T = 15, p = 10, 30 px windows) with
-// `rule`'s evidence, box spread and delta and, for a colour rule, the
+// MdpmParams at their defaults (T = 15, p = 10) with `rule`'s window size,
+// evidence, box spread and delta and, for a colour rule, the
 // preset `colour` (one of "black", "blue", "yellow", "white"; ignored for
 // intensity).
 perception::MdpmParams ParamsFor(const FeatureRule& rule,
