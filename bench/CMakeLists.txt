@@ -26,7 +26,7 @@ target_link_libraries(sim_bench PRIVATE diverlink_sim benchmark::benchmark diver
 
 # The MDPM diver tracker on rendered frames.
 add_executable(mdpm_bench mdpm_bench.cc)
-target_link_libraries(mdpm_bench PRIVATE diverlink_perception diverlink_eval diverlink_sim benchmark::benchmark
+target_link_libraries(mdpm_bench PRIVATE diverlink_perception diverlink_eval diverlink_bench_frames benchmark::benchmark
                       diverlink_warnings)
 
 # The Kalman box tracker, 1-3 detections per frame.
@@ -40,7 +40,7 @@ target_link_libraries(detector_bench PRIVATE diverlink_perception diverlink_benc
                       diverlink_warnings)
 
 add_executable(gesture_bench gesture_bench.cc)
-target_link_libraries(gesture_bench PRIVATE diverlink_perception diverlink_sim benchmark::benchmark
+target_link_libraries(gesture_bench PRIVATE diverlink_perception diverlink_bench_frames benchmark::benchmark
                       diverlink_warnings)
 
 # The pilot: encoding a camera frame, one controller tick.

@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 //
-// Camera frames the benchmarks share, rendered by the sim once per process.
+// Camera frames the benchmarks share, rendered by the sim.
 
 #ifndef DIVERLINK_BENCH_FRAMES_H_
 #define DIVERLINK_BENCH_FRAMES_H_
@@ -8,10 +8,20 @@
 #include <cstdint>
 #include <vector>
 
+#include "sim/scenario.pb.h"
+
 namespace diverlink::bench {
 
-// A 640x480 pool frame with a diver 3 m ahead, JPEG quality 90, as the
-// robot's camera sends it.
+// The pool scene the benchmarks time: a diver swimming away 3 m ahead of a
+// camera 1.8 m deep, seed 17, `frames` long; the rest at its defaults.
+sim::Scenario PoolSwimmer(int frames);
+
+// Frame `frame` of `scenario`, rendered and JPEG-encoded at quality 90, as
+// the robot's camera sends it.
+std::vector<uint8_t> RenderJpeg(const sim::Scenario& scenario, int frame);
+
+// The first frame of PoolSwimmer, as RenderJpeg gives it, rendered once per
+// process.
 const std::vector<uint8_t>& PoolDiverJpeg();
 
 }  // namespace diverlink::bench

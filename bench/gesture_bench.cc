@@ -12,14 +12,14 @@
 #include <string>
 #include <vector>
 
+#include "bench/frames.h"
 #include "benchmark/benchmark.h"
 #include "opencv2/core/utility.hpp"
 #include "opencv2/imgcodecs.hpp"
 #include "perception/builtin_models.h"
 #include "perception/detector_gesture_recognizer.h"
 #include "perception/region_gesture_recognizer.h"
-#include "sim/renderer.h"
-#include "sim/simulation.h"
+#include "sim/scenario.pb.h"
 
 namespace diverlink {
 namespace {
@@ -37,12 +37,7 @@ const std::vector<uchar>& Jpeg() {
     signer->set_instruction("STOP HOVER GO");
     signer->set_lead_in_frames(0);
     signer->set_hold_frames(14);
-    auto simulation = sim::Simulation::Create(s);
-    sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
-    auto* out = new std::vector<uchar>;
-    cv::imencode(".jpg", renderer.Render(simulation->At(7), 7, nullptr), *out,
-                 {cv::IMWRITE_JPEG_QUALITY, 90});
-    return out;
+    return new std::vector<uchar>(bench::RenderJpeg(s, 7));
   }();
   return *jpeg;
 }

@@ -8,6 +8,7 @@
 
 #include <vector>
 
+#include "bench/frames.h"
 #include "benchmark/benchmark.h"
 #include "eval/mdpm_eval.h"
 #include "perception/mdpm.h"
@@ -18,16 +19,9 @@ namespace diverlink {
 namespace {
 
 std::vector<cv::Mat> SwimmerFrames(int count) {
-  sim::Scenario s;
-  s.set_preset("pool");
-  s.set_seed(17);
-  s.set_frames(count);
+  sim::Scenario s = bench::PoolSwimmer(count);
   s.set_fps(10);
-  s.mutable_camera()->mutable_position()->set_z(-1.8f);
-  sim::Swimmer* sw = s.add_swimmer();
-  sw->mutable_start()->set_y(3.0f);
-  sw->mutable_start()->set_z(-1.5f);
-  sw->set_kick_hz(1.5f);
+  s.mutable_swimmer(0)->set_kick_hz(1.5f);
   auto simulation = sim::Simulation::Create(s);
   sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
   std::vector<cv::Mat> frames;
