@@ -1151,27 +1151,41 @@ TEST_F(ServerTest, BuiltinGestureDetectorReadsASignersHands) {
   EXPECT_GT(hands, 0) << "no hand in " << simulation->frames() << " frames";
 }
 
+// Each call answers for its own image with the detector's boxes as found
+// (untracked). A swimmer seen from behind is not found in every frame by the
+// shipped model (docs/detectors.md), so ten frames are sent: the diver must be
+// found in some, and every diver box reported must be on it. (Robot boxes are
+// left out: the model sometimes reads a yellow fin as a robot.)
 TEST_F(ServerTest, AnalyzeImageFindsTheDiverInOneFrame) {
-  auto simulation = sim::Simulation::Create(PoolSwimmer(1));
+  auto simulation = sim::Simulation::Create(PoolSwimmer(10));
   ASSERT_TRUE(simulation.ok()) << simulation.status();
   sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
-  sim::FrameTruth truth;
-  const cv::Mat image = renderer.Render(simulation->At(0), 0, &truth);
-  grpc::ClientContext ctx;
-  v1::AnalyzeImageRequest req;
-  req.mutable_image()->set_encoding(v1::Image::JPEG);
-  req.mutable_image()->set_data(Jpeg(image));
-  v1::AnalyzeImageResponse resp;
-  ASSERT_TRUE(stub_->AnalyzeImage(&ctx, req, &resp).ok());
-  ASSERT_GE(resp.divers_size(), 1);
-  const v1::DiverDetection& d = resp.divers(0);
-  EXPECT_EQ(d.object_class(), v1::DiverDetection::DIVER);
-  EXPECT_EQ(d.source(), v1::DETECTION_SOURCE_CNN);
-  EXPECT_EQ(d.track_id(), 0u) << "one image is not tracked";
-  EXPECT_GE(Iou(ToRect(d.box()), cv::Rect2f(truth.divers[0].box)), 0.5f);
-  EXPECT_GT(resp.timings().diver_detection().nanos(), 0);
-  // The default gesture pipeline ran too (a swimmer shows no hands).
-  EXPECT_GT(resp.timings().gesture_recognition().nanos(), 0);
+  int found = 0;
+  for (int f = 0; f < simulation->frames(); ++f) {
+    sim::FrameTruth truth;
+    const cv::Mat image = renderer.Render(simulation->At(f), f, &truth);
+    grpc::ClientContext ctx;
+    v1::AnalyzeImageRequest req;
+    req.mutable_image()->set_encoding(v1::Image::JPEG);
+    req.mutable_image()->set_data(Jpeg(image));
+    v1::AnalyzeImageResponse resp;
+    ASSERT_TRUE(stub_->AnalyzeImage(&ctx, req, &resp).ok());
+    bool diver = false;
+    for (const v1::DiverDetection& d : resp.divers()) {
+      EXPECT_EQ(d.source(), v1::DETECTION_SOURCE_CNN);
+      EXPECT_EQ(d.track_id(), 0u) << "one image is not tracked";
+      if (d.object_class() != v1::DiverDetection::DIVER) continue;
+      EXPECT_GE(Iou(ToRect(d.box()), cv::Rect2f(truth.divers[0].box)), 0.5f)
+          << "frame " << f;
+      diver = true;
+    }
+    if (diver) ++found;
+    EXPECT_GT(resp.timings().diver_detection().nanos(), 0);
+    // The default gesture pipeline ran too (a swimmer shows no hands).
+    EXPECT_GT(resp.timings().gesture_recognition().nanos(), 0);
+  }
+  EXPECT_GT(found, 0) << "the diver was found in none of "
+                      << simulation->frames() << " frames";
 }
 
 // One-image analysis keeps its pipelines for the next call: a reused
