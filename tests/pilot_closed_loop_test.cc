@@ -69,7 +69,8 @@ TEST(PilotClosedLoopTest, FollowsTheDiverThenHoversWhenTold) {
   EXPECT_GE(report->centred_share, 0.90);
   // The size target (+-30 % on >= 80 %) is not met: the kicking fins swing
   // the box by about that much (docs/pilot.md). Held near where it stands
-  // on this seed (52 %) so that a regression shows.
+  // on this seed (58 % with the diver model of 2026-12-18, 52 % before) so
+  // that a regression shows.
   EXPECT_GE(report->size_share, 0.45);
   EXPECT_GE(report->detected_share, 0.90);
   // The rendered gestures, read by the server's gesture detector, make the
