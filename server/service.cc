@@ -200,9 +200,12 @@ grpc::Status DiverLinkService::StreamSession(
     }
     metrics_.RecordResult(*result);
     writing = stream->Write(response);
-    if (draining_.load()) {
+    if (draining_.load() && !stop_reading.load()) {
+      // Take nothing more off the wire, but keep answering what the reader
+      // already took: the robot waits for those results, and the reader
+      // (blocked in Read) only stops at the robot's next message.
       status = Draining();
-      break;
+      stop_reading.store(true);
     }
   }
   // The reader ends at the client's next message or half-close; a client

@@ -33,8 +33,9 @@ class DiverLinkService final : public v1::DiverLink::Service {
                    int analysis_slots, ServerMetrics& metrics,
                    const AccessPolicy* access = nullptr);
 
-  // Asks every stream and watch to end after its current message; new
-  // streams are refused with UNAVAILABLE.
+  // Asks every stream to end once it has answered the frames it already
+  // read, and every watch after its current message; new streams are
+  // refused with UNAVAILABLE.
   void StartDraining() { draining_.store(true); }
 
   // Frames waiting now for one of the analysis slots.

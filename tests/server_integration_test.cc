@@ -1474,6 +1474,54 @@ TEST(ServerLimitsTest, SigtermEndsStreamsWithUnavailableAndExitsCleanly) {
   EXPECT_THAT(log, HasSubstr("stopped"));
 }
 
+// A robot that pipelines its frames has the next one on the wire while the
+// server answers the one before. Draining answers every frame the stream
+// has read: ending after the first would leave the robot waiting for the
+// second's result, and the server's reader waiting for the robot's next
+// frame, until the grace period cancelled the stream.
+TEST(ServerLimitsTest, SigtermAnswersEveryFrameTheStreamHasRead) {
+  auto server = testing::ServerProcess::Start({"--shutdown_grace=10s"});
+  ASSERT_TRUE(server.ok()) << server.status();
+  auto channel = grpc::CreateChannel((*server)->address(),
+                                     grpc::InsecureChannelCredentials());
+  auto stub = v1::DiverLink::NewStub(channel);
+  v1::OpenSession open;
+  open.set_session_id("pipelined");
+  auto s = SessionStream::Open(*stub, open, absl::Seconds(30));
+  ASSERT_TRUE(s.ok());
+
+  (*server)->Terminate();
+  // Health goes NOT_SERVING the moment before streams are told to drain.
+  auto health = grpc::health::v1::Health::NewStub(channel);
+  bool serving = true;
+  for (int i = 0; i < 400 && serving; ++i) {
+    grpc::ClientContext ctx;
+    grpc::health::v1::HealthCheckRequest req;
+    grpc::health::v1::HealthCheckResponse resp;
+    serving = health->Check(&ctx, req, &resp).ok() &&
+              resp.status() == grpc::health::v1::HealthCheckResponse::SERVING;
+    if (serving) absl::SleepFor(absl::Milliseconds(20));
+  }
+  ASSERT_FALSE(serving) << "SIGTERM never reached the server";
+
+  // Frames of tokens, which the server never drops: each is answered or
+  // refused, in order.
+  FrameMaker maker;
+  const v1::Frame first = maker.Next(&kStop);
+  ASSERT_TRUE((*s)->Write(first));
+  ASSERT_TRUE((*s)->Write(maker.Next(&kStop)));
+  v1::FrameResult result;
+  ASSERT_TRUE((*s)->Read(result)) << (*s)->Finish();
+  EXPECT_EQ(result.sequence(), first.sequence());
+  if ((*s)->Read(result)) {  // Unless the second came after the drain began.
+    EXPECT_EQ(result.sequence(), first.sequence() + 1);
+    (*s)->Write(maker.Next(&kStop));
+  }
+  EXPECT_EQ((*s)->Finish().code(), absl::StatusCode::kUnavailable);
+  EXPECT_EQ((*server)->Wait(absl::Seconds(15)), 0);
+  EXPECT_THAT((*server)->Log(), Not(HasSubstr("grace period over")));
+}
+
 // Start-up errors stop the server with the place of the fault.
 
 // Starting with grammar file `text` exits 1 naming "path:line:" and `detail`.
