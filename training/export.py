@@ -22,6 +22,7 @@ import warnings
 import cv2
 import numpy as np
 import onnx
+import onnx.numpy_helper
 import torch
 from torch import nn
 
@@ -45,6 +46,79 @@ def fold_batch_norm(model: nn.Module) -> nn.Module:
             setattr(seq, name, fused)
             setattr(seq, bn_name, nn.Identity())
     return model
+
+
+def _conv_bn_pairs(model: nn.Module):
+    """Each Conv2d of `model` with the BatchNorm2d after it in its
+    nn.Sequential (or None), in definition order."""
+    following = {}
+    for seq in [m for m in model.modules() if isinstance(m, nn.Sequential)]:
+        items = list(seq.children())
+        for conv, bn in zip(items, items[1:]):
+            if isinstance(conv, nn.Conv2d) and isinstance(bn, nn.BatchNorm2d):
+                following[conv] = bn
+    return [(m, following.get(m)) for m in model.modules() if isinstance(m, nn.Conv2d)]
+
+
+def init_from_onnx(model: nn.Module, path: str, blobs) -> None:
+    """Starts `model` from `path`, an export of the same architecture
+    (export_onnx), for fine-tuning a model whose weights.pt was not kept.
+
+    The export holds each Conv2d+BatchNorm2d pair folded into one biased
+    convolution. The convolution gets the folded weights, and the batch norm
+    the mean and variance of the convolution's output over `blobs` (NCHW
+    batches of training inputs), with scale and shift chosen so that the
+    pair computes the folded convolution: exactly in eval mode, and up to
+    the batch's statistics in training."""
+    graph = onnx.load(path).graph
+    tensors = {t.name: onnx.numpy_helper.to_array(t).copy() for t in graph.initializer}
+    folded = [[tensors[name] for name in node.input[1:]] for node in graph.node
+              if node.op_type == "Conv"]
+    pairs = _conv_bn_pairs(model)
+    if len(folded) != len(pairs):
+        raise SystemExit(f"{path}: {len(folded)} convolutions, the model has {len(pairs)}")
+    shifts = {}
+    with torch.no_grad():
+        for i, ((conv, bn), weights) in enumerate(zip(pairs, folded)):
+            if tuple(weights[0].shape) != tuple(conv.weight.shape):
+                raise SystemExit(f"{path}: convolution {i} is {weights[0].shape}, "
+                                 f"the model's {tuple(conv.weight.shape)}")
+            bias = torch.from_numpy(weights[1]) if len(weights) > 1 else torch.zeros(conv.out_channels)
+            conv.weight.copy_(torch.from_numpy(weights[0]))
+            if bn is None:
+                conv.bias.copy_(bias)
+                continue
+            # Identity batch norm for now: the model computes the export.
+            bn.weight.fill_(1.0)
+            bn.bias.copy_(bias)
+            bn.running_mean.zero_()
+            bn.running_var.fill_(1.0 - bn.eps)
+            shifts[bn] = bias
+        sums = {bn: [0.0, 0.0, 0] for bn in shifts}
+
+        def record(bn):
+            def hook(_, inputs, __):
+                x = inputs[0].double()
+                acc = sums[bn]
+                acc[0] = acc[0] + x.sum((0, 2, 3))
+                acc[1] = acc[1] + (x * x).sum((0, 2, 3))
+                acc[2] += x.numel() // x.shape[1]
+            return hook
+        hooks = [bn.register_forward_hook(record(bn)) for bn in shifts]
+        training = model.training
+        model.eval()
+        for blob in blobs:
+            model(blob)
+        for h in hooks:
+            h.remove()
+        model.train(training)
+        for bn, (total, squares, n) in sums.items():
+            mean = total / n
+            var = (squares / n - mean * mean).clamp(min=0)
+            bn.running_mean.copy_(mean.float())
+            bn.running_var.copy_(var.float())
+            bn.weight.copy_(torch.sqrt(var + bn.eps).float())
+            bn.bias.copy_(mean.float() + shifts[bn])
 
 
 def served(model: nn.Module) -> nn.Module:

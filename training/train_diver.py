@@ -380,7 +380,9 @@ def main():
     ap.add_argument("--max_steps", type=int, default=0, help="stop after this many steps (smoke runs)")
     ap.add_argument("--max_samples", type=int, default=0, help="use only the first N samples of each set")
     ap.add_argument("--init", default="",
-                    help="start from this state dict (weights.pt of an earlier run, same architecture)")
+                    help="start from this state dict (weights.pt of an earlier run, same architecture) "
+                    "or, when it ends in .onnx, from that export of the same architecture "
+                    "(export.init_from_onnx: batch norm recalibrated on the first train images)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no_weights", action="store_true",
@@ -403,7 +405,7 @@ def main():
         if input_size and (len(input_size) != 2 or any(v <= 0 or v % 16 for v in input_size)):
             raise SystemExit(f"--input={args.input}: want WxH, multiples of 16")
         model = models.CompactNet(len(classes), input_size)
-    if args.init:
+    if args.init and not args.init.endswith(".onnx"):
         model.load_state_dict(torch.load(args.init, map_location="cpu"))
     size = model.input_size
 
@@ -418,6 +420,10 @@ def main():
     val_images, val_boxes = load_images(val, size, classes)
     print(f"{len(train)} train / {len(val)} val images at {size[0]}x{size[1]} "
           f"loaded in {time.time() - t0:.0f} s", flush=True)
+    if args.init.endswith(".onnx"):
+        calibration = train_images[rng.permutation(len(train))[:512]]
+        export.init_from_onnx(model, args.init, (to_blob(calibration[i:i + 64])
+                                                 for i in range(0, len(calibration), 64)))
 
     if args.arch == "paper":
         opt = torch.optim.RMSprop(model.parameters(), lr=args.lr or 1e-3)

@@ -272,6 +272,46 @@ class GestureExportTest(unittest.TestCase):
         self.assertEqual((macs, params), (16647424, 1136714))
 
 
+class InitFromOnnxTest(unittest.TestCase):
+    """Fine-tuning from an export (export.init_from_onnx) starts from the
+    exported function."""
+
+    def exported(self, d):
+        torch.manual_seed(5)
+        model = models.CompactNet(3, (64, 48))
+        with torch.no_grad():  # Batch norm as training leaves it, not at identity.
+            for bn in [m for m in model.modules() if isinstance(m, torch.nn.BatchNorm2d)]:
+                bn.weight.uniform_(0.5, 1.5)
+                bn.bias.uniform_(-0.2, 0.2)
+                bn.running_mean.uniform_(-0.3, 0.3)
+                bn.running_var.uniform_(0.5, 2.0)
+        path = os.path.join(d, "m.onnx")
+        export.export_onnx(model, path)
+        return model, path
+
+    def test_starts_from_the_exported_function(self):
+        with tempfile.TemporaryDirectory() as d:
+            original, path = self.exported(d)
+            blob = torch.rand(8, 3, 48, 64)
+            model = models.CompactNet(3, (64, 48))
+            export.init_from_onnx(model, path, [blob[:4], blob[4:]])
+        expected = export.torch_outputs(original, blob.numpy())
+        for got, want in zip(export.torch_outputs(model, blob.numpy()), expected):
+            self.assertLess(np.abs(got - want).max(), 1e-4)
+        # In training the batch norms see their calibration's statistics.
+        model.train()
+        with torch.no_grad():
+            trained = model(blob)
+        for got, want in zip(trained, expected):
+            self.assertLess(np.abs(got.numpy() - want).max(), 1e-3)
+
+    def test_another_architecture_is_refused_by_shape(self):
+        with tempfile.TemporaryDirectory() as d:
+            _, path = self.exported(d)
+            with self.assertRaisesRegex(SystemExit, r"convolution 9 is \(3, 48, 1, 1\), the model's \(2, 48, 1, 1\)"):
+                export.init_from_onnx(models.CompactNet(2, (64, 48)), path, [torch.rand(1, 3, 48, 64)])
+
+
 class SmokeRunTest(unittest.TestCase):
     """One optimiser step per architecture, then the export; the C++ test
     compares the exported networks with the reference outputs written here."""
@@ -336,6 +376,12 @@ class SmokeRunTest(unittest.TestCase):
         self.assertIn("layout: OUTPUT_LAYOUT_CENTER_GRID", text)
         self.assertIn('class_names: "ok"', text)
         self.assertIn("input_width: 320", text)
+        # And a fine-tune that starts from that export.
+        export_path = os.path.join(ARGS.export_dir, "gesture-detector", "model.onnx")
+        metrics, _ = self.one_step("train_diver.py", "gesture-detector-2", self.signer_data(),
+                                   "--classes=gestures", "--input=320x240", "--batch=2", "--no_weights",
+                                   f"--init={export_path}")
+        self.assertIn(f"--init={export_path}", metrics["command"])
 
     def test_one_step_of_the_gesture_cnn(self):
         if not ARGS.synth:
