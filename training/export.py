@@ -70,6 +70,8 @@ def init_from_onnx(model: nn.Module, path: str, blobs) -> None:
     batches of training inputs), with scale and shift chosen so that the
     pair computes the folded convolution: exactly in eval mode, and up to
     the batch's statistics in training."""
+    if any(isinstance(m, nn.Linear) for m in model.modules()):
+        raise SystemExit(f"{path}: only a fully convolutional model starts from an export")
     graph = onnx.load(path).graph
     tensors = {t.name: onnx.numpy_helper.to_array(t).copy() for t in graph.initializer}
     folded = [[tensors[name] for name in node.input[1:]] for node in graph.node

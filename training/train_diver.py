@@ -382,7 +382,7 @@ def main():
     ap.add_argument("--init", default="",
                     help="start from this state dict (weights.pt of an earlier run, same architecture) "
                     "or, when it ends in .onnx, from that export of the same architecture "
-                    "(export.init_from_onnx: batch norm recalibrated on the first train images)")
+                    "(export.init_from_onnx: batch norm recalibrated on 512 random train images)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no_weights", action="store_true",

@@ -310,6 +310,8 @@ class InitFromOnnxTest(unittest.TestCase):
             _, path = self.exported(d)
             with self.assertRaisesRegex(SystemExit, r"convolution 9 is \(3, 48, 1, 1\), the model's \(2, 48, 1, 1\)"):
                 export.init_from_onnx(models.CompactNet(2, (64, 48)), path, [torch.rand(1, 3, 48, 64)])
+            with self.assertRaisesRegex(SystemExit, "only a fully convolutional model"):
+                export.init_from_onnx(models.GestureNet(), path, [])
 
 
 class SmokeRunTest(unittest.TestCase):
