@@ -1436,27 +1436,48 @@ TEST(ServerLimitsTest, UnixSocketServesLikeTcp) {
   EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
 }
 
-TEST(ServerLimitsTest, SigtermEndsStreamsWithUnavailableAndExitsCleanly) {
-  auto server = testing::ServerProcess::Start({"--shutdown_grace=10s"});
-  ASSERT_TRUE(server.ok()) << server.status();
-  auto channel = grpc::CreateChannel((*server)->address(),
-                                     grpc::InsecureChannelCredentials());
-  auto stub = v1::DiverLink::NewStub(channel);
-  v1::OpenSession open;
-  open.set_session_id("draining");
-  auto s = SessionStream::Open(*stub, open, absl::Seconds(30));
-  ASSERT_TRUE(s.ok());
-  FrameMaker maker;
-  ASSERT_TRUE((*s)->Send(maker.Next(&kStop)).ok());
+// The shutdown tests' own diverlinkd (10 s of grace) with one stream open
+// on session `session_id`. Members end in reverse: the stream first.
+struct ServerWithStream {
+  std::unique_ptr<testing::ServerProcess> server;
+  std::shared_ptr<grpc::Channel> channel;
+  std::unique_ptr<v1::DiverLink::Stub> stub;
+  std::unique_ptr<SessionStream> stream;
+};
 
-  (*server)->Terminate();
+absl::StatusOr<ServerWithStream> StartServerWithStream(
+    const std::string& session_id) {
+  ServerWithStream out;
+  auto server = testing::ServerProcess::Start({"--shutdown_grace=10s"});
+  if (!server.ok()) return server.status();
+  out.server = *std::move(server);
+  out.channel = grpc::CreateChannel(out.server->address(),
+                                    grpc::InsecureChannelCredentials());
+  out.stub = v1::DiverLink::NewStub(out.channel);
+  v1::OpenSession open;
+  open.set_session_id(session_id);
+  auto stream = SessionStream::Open(*out.stub, open, absl::Seconds(30));
+  if (!stream.ok()) return stream.status();
+  out.stream = *std::move(stream);
+  return out;
+}
+
+TEST(ServerLimitsTest, SigtermEndsStreamsWithUnavailableAndExitsCleanly) {
+  auto started = StartServerWithStream("draining");
+  ASSERT_TRUE(started.ok()) << started.status();
+  testing::ServerProcess* server = started->server.get();
+  SessionStream* s = started->stream.get();
+  FrameMaker maker;
+  ASSERT_TRUE(s->Send(maker.Next(&kStop)).ok());
+
+  server->Terminate();
   // The robot keeps streaming; the frame in flight is answered, then the
   // stream ends with UNAVAILABLE well before the grace period is over.
   // (Sends for up to 8 s: on a loaded machine SIGTERM may take a while to
   // reach the server's signal thread.)
   absl::Status ended;
   for (int i = 0; i < 400; ++i) {
-    auto r = (*s)->Send(maker.Next(&kStop));
+    auto r = s->Send(maker.Next(&kStop));
     if (!r.ok()) {
       ended = r.status();
       break;
@@ -1464,8 +1485,8 @@ TEST(ServerLimitsTest, SigtermEndsStreamsWithUnavailableAndExitsCleanly) {
     absl::SleepFor(absl::Milliseconds(20));
   }
   EXPECT_EQ(ended.code(), absl::StatusCode::kUnavailable) << ended;
-  EXPECT_EQ((*server)->Wait(absl::Seconds(15)), 0);
-  const std::string log = (*server)->Log();
+  EXPECT_EQ(server->Wait(absl::Seconds(15)), 0);
+  const std::string log = server->Log();
   EXPECT_THAT(log, HasSubstr("received SIGTERM"));
   // The stream ended by itself: nothing was left for the grace period to
   // cancel (the server logs when it has to). Not a clock check, which a
@@ -1480,19 +1501,14 @@ TEST(ServerLimitsTest, SigtermEndsStreamsWithUnavailableAndExitsCleanly) {
 // second's result, and the server's reader waiting for the robot's next
 // frame, until the grace period cancelled the stream.
 TEST(ServerLimitsTest, SigtermAnswersEveryFrameTheStreamHasRead) {
-  auto server = testing::ServerProcess::Start({"--shutdown_grace=10s"});
-  ASSERT_TRUE(server.ok()) << server.status();
-  auto channel = grpc::CreateChannel((*server)->address(),
-                                     grpc::InsecureChannelCredentials());
-  auto stub = v1::DiverLink::NewStub(channel);
-  v1::OpenSession open;
-  open.set_session_id("pipelined");
-  auto s = SessionStream::Open(*stub, open, absl::Seconds(30));
-  ASSERT_TRUE(s.ok());
+  auto started = StartServerWithStream("pipelined");
+  ASSERT_TRUE(started.ok()) << started.status();
+  testing::ServerProcess* server = started->server.get();
+  SessionStream* s = started->stream.get();
 
-  (*server)->Terminate();
+  server->Terminate();
   // Health goes NOT_SERVING the moment before streams are told to drain.
-  auto health = grpc::health::v1::Health::NewStub(channel);
+  auto health = grpc::health::v1::Health::NewStub(started->channel);
   bool serving = true;
   for (int i = 0; i < 400 && serving; ++i) {
     grpc::ClientContext ctx;
@@ -1508,18 +1524,18 @@ TEST(ServerLimitsTest, SigtermAnswersEveryFrameTheStreamHasRead) {
   // refused, in order.
   FrameMaker maker;
   const v1::Frame first = maker.Next(&kStop);
-  ASSERT_TRUE((*s)->Write(first));
-  ASSERT_TRUE((*s)->Write(maker.Next(&kStop)));
+  ASSERT_TRUE(s->Write(first));
+  ASSERT_TRUE(s->Write(maker.Next(&kStop)));
   v1::FrameResult result;
-  ASSERT_TRUE((*s)->Read(result)) << (*s)->Finish();
+  ASSERT_TRUE(s->Read(result)) << s->Finish();
   EXPECT_EQ(result.sequence(), first.sequence());
-  if ((*s)->Read(result)) {  // Unless the second came after the drain began.
+  if (s->Read(result)) {  // Unless the second came after the drain began.
     EXPECT_EQ(result.sequence(), first.sequence() + 1);
-    (*s)->Write(maker.Next(&kStop));
+    s->Write(maker.Next(&kStop));
   }
-  EXPECT_EQ((*s)->Finish().code(), absl::StatusCode::kUnavailable);
-  EXPECT_EQ((*server)->Wait(absl::Seconds(15)), 0);
-  EXPECT_THAT((*server)->Log(), Not(HasSubstr("grace period over")));
+  EXPECT_EQ(s->Finish().code(), absl::StatusCode::kUnavailable);
+  EXPECT_EQ(server->Wait(absl::Seconds(15)), 0);
+  EXPECT_THAT(server->Log(), Not(HasSubstr("grace period over")));
 }
 
 // Start-up errors stop the server with the place of the fault.
