@@ -27,36 +27,38 @@ import torch
 from torch import nn
 
 
+def _foldable_pairs(model: nn.Module):
+    """Each Conv2d directly followed by a BatchNorm2d in an nn.Sequential of
+    `model`: (the Sequential, the conv's name, the conv, the norm's name, the
+    norm)."""
+    for seq in [m for m in model.modules() if isinstance(m, nn.Sequential)]:
+        items = list(seq.named_children())
+        for (name, conv), (bn_name, bn) in zip(items, items[1:]):
+            if isinstance(conv, nn.Conv2d) and isinstance(bn, nn.BatchNorm2d):
+                yield seq, name, conv, bn_name, bn
+
+
 def fold_batch_norm(model: nn.Module) -> nn.Module:
     """A copy of `model` (eval mode) with each Conv2d+BatchNorm2d pair in an
     nn.Sequential replaced by one biased Conv2d and an Identity."""
     model = copy.deepcopy(model).eval()
-    for seq in [m for m in model.modules() if isinstance(m, nn.Sequential)]:
-        items = list(seq.named_children())
-        for (name, conv), (bn_name, bn) in zip(items, items[1:]):
-            if not (isinstance(conv, nn.Conv2d) and isinstance(bn, nn.BatchNorm2d)):
-                continue
-            scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
-            fused = nn.Conv2d(conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride,
-                              conv.padding, conv.dilation, conv.groups, bias=True)
-            with torch.no_grad():
-                fused.weight.copy_(conv.weight * scale.reshape(-1, 1, 1, 1))
-                bias = conv.bias if conv.bias is not None else torch.zeros_like(bn.running_mean)
-                fused.bias.copy_((bias - bn.running_mean) * scale + bn.bias)
-            setattr(seq, name, fused)
-            setattr(seq, bn_name, nn.Identity())
+    for seq, name, conv, bn_name, bn in list(_foldable_pairs(model)):
+        scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+        fused = nn.Conv2d(conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride,
+                          conv.padding, conv.dilation, conv.groups, bias=True)
+        with torch.no_grad():
+            fused.weight.copy_(conv.weight * scale.reshape(-1, 1, 1, 1))
+            bias = conv.bias if conv.bias is not None else torch.zeros_like(bn.running_mean)
+            fused.bias.copy_((bias - bn.running_mean) * scale + bn.bias)
+        setattr(seq, name, fused)
+        setattr(seq, bn_name, nn.Identity())
     return model
 
 
 def _conv_bn_pairs(model: nn.Module):
-    """Each Conv2d of `model` with the BatchNorm2d after it in its
-    nn.Sequential (or None), in definition order."""
-    following = {}
-    for seq in [m for m in model.modules() if isinstance(m, nn.Sequential)]:
-        items = list(seq.children())
-        for conv, bn in zip(items, items[1:]):
-            if isinstance(conv, nn.Conv2d) and isinstance(bn, nn.BatchNorm2d):
-                following[conv] = bn
+    """Each Conv2d of `model` with the BatchNorm2d that fold_batch_norm folds
+    into it (or None), in definition order."""
+    following = {conv: bn for _, _, conv, _, bn in _foldable_pairs(model)}
     return [(m, following.get(m)) for m in model.modules() if isinstance(m, nn.Conv2d)]
 
 
