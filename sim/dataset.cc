@@ -10,20 +10,6 @@
 namespace diverlink::sim {
 namespace {
 
-// The paper's six test instructions and other well-formed ones, in the
-// default grammar's tokens.
-constexpr std::array<const char*, 10> kInstructions = {
-    "STOP HOVER 5 GO",
-    "CONTD SNAP 2 GO",
-    "CONTD PARAM 3 DECREASE GO",
-    "STOP EXEC 1 GO",
-    "STOP EXEC 2 AND SNAP GO",
-    "STOP SNAP 5 AND FOLLOW GO",
-    "STOP LEFT 3 GO",
-    "STOP UP AND DOWN 2 GO",
-    "CONTD PARAM 0 DEFAULT GO",
-    "STOP RIGHT 1 AND FOLLOW GO"};
-
 void SetVec(Vec3* v, float x, float y, float z) {
   v->set_x(x);
   v->set_y(y);
@@ -31,6 +17,41 @@ void SetVec(Vec3* v, float x, float y, float z) {
 }
 
 }  // namespace
+
+std::string RandomInstruction(uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  auto pick = [&rng](int n) {
+    return std::uniform_int_distribution<int>(0, n - 1)(rng);
+  };
+  auto digit = [&pick] { return absl::StrCat(" ", pick(6)); };
+  auto snap = [&] { return absl::StrCat("SNAP", pick(2) ? digit() : ""); };
+  constexpr std::array<const char*, 6> kTasks = {"HOVER", "FOLLOW", "LEFT",
+                                                 "RIGHT", "UP",     "DOWN"};
+  constexpr std::array<const char*, 3> kChanges = {"INCREASE", "DECREASE",
+                                                   "DEFAULT"};
+  auto switch_clause = [&]() -> std::string {
+    switch (pick(4)) {  // Half of them tasks: there are six.
+      case 0:
+      case 1:
+        return absl::StrCat(kTasks[pick(6)], pick(2) ? digit() : "");
+      case 2:
+        return absl::StrCat("EXEC", digit());
+      default:
+        return snap();
+    }
+  };
+  auto reconf_clause = [&]() -> std::string {
+    if (pick(4) == 0) return snap();
+    return absl::StrCat("PARAM", digit(), " ", kChanges[pick(3)]);
+  };
+  std::string instruction = pick(2) ? absl::StrCat("STOP ", switch_clause())
+                                    : absl::StrCat("CONTD ", reconf_clause());
+  if (pick(3) == 0) {
+    absl::StrAppend(&instruction, " AND ",
+                    pick(2) ? switch_clause() : reconf_clause());
+  }
+  return absl::StrCat(instruction, " GO");
+}
 
 SeedRange SeedsOf(Split split) {
   switch (split) {
@@ -139,8 +160,7 @@ absl::StatusOr<Scenario> EpisodeScenario(EpisodeKind kind, Split split,
     si->set_distance_m(uniform(1.0f, 4.0f));
     si->set_lateral_m(uniform(-0.4f, 0.4f));
     si->set_height_m(uniform(-0.2f, 0.2f));
-    si->set_instruction(kInstructions[std::uniform_int_distribution<size_t>(
-        0, kInstructions.size() - 1)(rng)]);
+    si->set_instruction(RandomInstruction(rng()));
     si->set_hold_frames(std::uniform_int_distribution<int>(10, 20)(rng));
     si->set_transition_frames(std::uniform_int_distribution<int>(2, 8)(rng));
     si->set_lead_in_frames(std::uniform_int_distribution<int>(0, 10)(rng));

@@ -33,12 +33,19 @@ absl::StatusOr<Split> SplitFromName(absl::string_view name);
 enum class EpisodeKind {
   kSwimmer,  // A diver swimming, kicking at 1-2 Hz (1 in 8: outside the
              // band, as an MDPM negative), with distractors.
-  kSigner,   // A diver facing the camera signing an instruction.
+  kSigner,   // A diver facing the camera signing an instruction
+             // (RandomInstruction).
   kEmpty,    // The swimmer's scene without a diver: water, robots, fish and
              // flickers (negatives for detectors).
 };
 
 absl::StatusOr<EpisodeKind> EpisodeKindFromName(absl::string_view name);
+
+// A well-formed instruction of the default grammar drawn from `seed`, in
+// InstructionTokens' words (e.g. "CONTD PARAM 4 INCREASE AND SNAP 2 GO"):
+// every task, program and parameter number and duration can come up, so
+// signers' episodes show all ten gestures.
+std::string RandomInstruction(uint64_t seed);
 
 // The scenario of episode `index` of `split` (its seed is the split's first
 // seed plus index). INVALID_ARGUMENT when index is outside the range.

@@ -2,17 +2,21 @@
 //
 // The synthetic world: determinism, ground truth that matches the pixels,
 // the mirror rule for hands, the flutter kick's frequency, every preset and
-// actor, scripted signing, data set seed ranges and scenario errors.
+// actor, scripted signing, data set seed ranges, signers' instructions and
+// scenario errors.
 
 #include <cmath>
 #include <complex>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <string>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "fsm/builtin_grammars.h"
+#include "fsm/decoder.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "opencv2/imgcodecs.hpp"
@@ -343,6 +347,34 @@ TEST(SimDatasetTest, SplitsUseDisjointSeedsAndTheTestRangeIsReserved) {
       EXPECT_TRUE(Simulation::Create(*s).ok()) << s->name();
     }
   }
+}
+
+// Signers' episodes must be able to show every gesture (a model never shown
+// a held "four" cannot read NUM 4), in instructions the decoder takes.
+TEST(SimDatasetTest, RandomInstructionsAreWellFormedAndShowEveryGesture) {
+  auto grammar = fsm::LoadBuiltinGrammar("default");
+  ASSERT_TRUE(grammar.ok()) << grammar.status();
+  fsm::DecoderOptions token_per_frame;
+  token_per_frame.hold_frames = 1;
+  std::set<fsm::Gesture> shown;
+  for (uint64_t seed = 0; seed < 300; ++seed) {
+    const std::string instruction = RandomInstruction(seed);
+    EXPECT_EQ(instruction, RandomInstruction(seed));
+    auto tokens = InstructionTokens(instruction);
+    ASSERT_TRUE(tokens.ok()) << tokens.status();
+    fsm::Decoder decoder(*grammar, token_per_frame);
+    absl::Time t = absl::UnixEpoch();
+    int emitted = 0;
+    for (const auto& [name, pair] : *tokens) {
+      shown.insert(pair.left);
+      shown.insert(pair.right);
+      emitted += decoder.Observe(pair, t).emitted != nullptr;
+      decoder.Observe(std::nullopt, t + absl::Milliseconds(50));
+      t += absl::Milliseconds(100);
+    }
+    EXPECT_EQ(emitted, 1) << instruction;
+  }
+  EXPECT_EQ(shown.size(), static_cast<size_t>(fsm::kGestureCount));
 }
 
 TEST(SimCliTest, RenderWritesFramesAndOneTruthLineEach) {
