@@ -11,6 +11,7 @@
 //   diverlink-eval diver [--model=...] --real=../shared/data/real/pool-diver
 //   diverlink-eval gestures --split=val|test [--episodes=40] [--frames=60]
 //                  [--pipeline=region|detector] [--hold_frames=10]
+//                  [--vote_frames=5]
 //                  region:   [--gesture_model=FILE] [--hand_colours=...]
 //                  detector: [--gesture_detector=FILE]
 //   diverlink-eval gestures [--pipeline=...] --real=../shared/data/real
@@ -36,6 +37,7 @@
 #include "opencv2/core/utility.hpp"
 #include "perception/builtin_models.h"
 #include "perception/detector_gesture_recognizer.h"
+#include "perception/gesture_vote.h"
 #include "perception/region_gesture_recognizer.h"
 #include "sim/dataset.h"
 
@@ -76,6 +78,10 @@ ABSL_FLAG(int, episodes_per_cell, 4,
           "markers: episodes per (water preset, distance) cell.");
 ABSL_FLAG(int, hold_frames, 10,
           "gestures: the decoder's hold for the instruction videos.");
+ABSL_FLAG(int, vote_frames, diverlink::perception::kDefaultVoteFrames,
+          "gestures: each hand's gesture is voted over its side's last this "
+          "many frames (perception/gesture_vote.h; 1: each frame alone); the "
+          "default is the server's.");
 
 namespace {
 
@@ -194,20 +200,33 @@ int Gestures() {
     return Fail(absl::InvalidArgumentError(absl::StrCat(
         "--pipeline: region or detector, not \"", pipeline, "\"")));
   }
-  auto make =
+  auto hands =
       pipeline == "region" ? RegionRecognizers() : DetectorRecognizers();
-  if (!make.ok()) return Fail(make.status());
+  if (!hands.ok()) return Fail(hands.status());
+  const diverlink::eval::RecognizerFactory make =
+      [hands = *std::move(hands), vote = absl::GetFlag(FLAGS_vote_frames)]()
+      -> absl::StatusOr<
+          std::unique_ptr<diverlink::perception::GestureRecognizer>> {
+    auto recognizer = hands();
+    if (!recognizer.ok()) return recognizer.status();
+    auto voted = diverlink::perception::GestureVote::Create(
+        vote, *std::move(recognizer));
+    if (!voted.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--vote_frames: ", voted.status().message()));
+    }
+    return *std::move(voted);
+  };
   if (const std::string real = absl::GetFlag(FLAGS_real); !real.empty()) {
     const absl::Status s =
-        diverlink::eval::RunRealGestureEval(real, *make, stdout);
+        diverlink::eval::RunRealGestureEval(real, make, stdout);
     return s.ok() ? 0 : Fail(s);
   }
   diverlink::eval::GestureEvalOptions options;
   if (absl::Status s = ReadSplitAndFrames(options); !s.ok()) return Fail(s);
   options.episodes = absl::GetFlag(FLAGS_episodes);
   options.hold_frames = absl::GetFlag(FLAGS_hold_frames);
-  const absl::Status s =
-      diverlink::eval::RunGestureEval(options, *make, stdout);
+  const absl::Status s = diverlink::eval::RunGestureEval(options, make, stdout);
   return s.ok() ? 0 : Fail(s);
 }
 

@@ -119,6 +119,9 @@ diverlink_test(onnx_classifier_test onnx_classifier_test.cc diverlink_perception
 # Hand-region selection and the side rule of the gesture pipeline.
 diverlink_test(hand_regions_test hand_regions_test.cc diverlink_perception diverlink_sim)
 
+# The vote that steadies any recognizer's gestures over a hold.
+diverlink_test(gesture_vote_test gesture_vote_test.cc diverlink_perception)
+
 # Pipeline B: a gesture detector through the ONNX adapter (the SSD layout
 # example of the same smoke run, its classes renamed to gestures).
 diverlink_test(detector_gesture_recognizer_test detector_gesture_recognizer_test.cc diverlink_perception REQUIRES_FIXTURE training_exports)
