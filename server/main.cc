@@ -23,6 +23,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
+#include "perception/gesture_vote.h"
 #include "server/log.h"
 #include "server/server.h"
 
@@ -66,6 +67,9 @@ ABSL_FLAG(std::vector<std::string>, hand_colours,
           std::vector<std::string>({"skin-air", "skin-water"}),
           "Hand colour presets of sessions that name none, comma-separated "
           "(docs/gestures.md).");
+ABSL_FLAG(int, gesture_vote_frames, diverlink::perception::kDefaultVoteFrames,
+          "Frames each hand's gesture is voted over in sessions that set "
+          "none, 1-30 (docs/gestures.md).");
 ABSL_FLAG(std::string, tls_cert, "",
           "PEM server certificate for TLS on the TCP addresses (with "
           "--tls_key).");
@@ -151,6 +155,7 @@ absl::StatusOr<ServerOptions> OptionsFromFlags() {
   OverrideIfGiven(FLAGS_gesture_model, options.gesture_model);
   OverrideIfGiven(FLAGS_hand_colours, options.hand_colours);
   OverrideIfGiven(FLAGS_gesture_detector, options.gesture_detector);
+  OverrideIfGiven(FLAGS_gesture_vote_frames, options.gesture_vote_frames);
   OverrideIfGiven(FLAGS_tls_cert, options.tls_cert_file);
   OverrideIfGiven(FLAGS_tls_key, options.tls_key_file);
   OverrideIfGiven(FLAGS_tls_client_ca, options.tls_client_ca_file);

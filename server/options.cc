@@ -94,6 +94,10 @@ absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
     options.hand_colours.assign(config.hand_colours().begin(),
                                 config.hand_colours().end());
   }
+  if (config.has_gesture_vote_frames()) {
+    options.gesture_vote_frames =
+        static_cast<int>(config.gesture_vote_frames());
+  }
   if (config.has_gesture_detector())
     options.gesture_detector = Resolve(dir, config.gesture_detector());
   if (config.has_tls()) {
@@ -165,6 +169,11 @@ absl::Status ValidateOptions(const ServerOptions& o) {
   if (absl::Status s = perception::HandColourPresets(o.hand_colours).status();
       !s.ok())
     return bad(absl::StrCat("hand_colours: ", s.message()));
+  if (o.gesture_vote_frames < 1 ||
+      o.gesture_vote_frames > perception::GestureVote::kMaxWindowFrames) {
+    return bad(absl::StrCat("gesture_vote_frames: must be 1-",
+                            perception::GestureVote::kMaxWindowFrames));
+  }
   if (o.tls_cert_file.empty() != o.tls_key_file.empty())
     return bad("tls: needs both cert_file and key_file");
   if (!o.tls_client_ca_file.empty() && o.tls_cert_file.empty())

@@ -12,6 +12,7 @@
 
 #include "absl/status/status.h"
 #include "absl/time/time.h"
+#include "perception/gesture_vote.h"
 
 namespace diverlink::server {
 
@@ -51,6 +52,7 @@ struct ServerOptions {
   // A gesture detector description (pipeline B); empty: the built-in
   // models/gesture-detector.
   std::string gesture_detector;
+  int gesture_vote_frames = perception::kDefaultVoteFrames;
   // TLS for TCP addresses: PEM files; no cert: plaintext. A client CA file
   // asks every client for a certificate it signed (mTLS).
   std::string tls_cert_file;

@@ -56,6 +56,13 @@ absl::Status CheckPipelines(const v1::PipelineConfig& p,
         detector ? "GESTURE_RECOGNIZER_DETECTOR, " : "",
         "GESTURE_RECOGNIZER_NONE or send client_token"));
   }
+  if (p.gesture_vote_frames() >
+      static_cast<uint32_t>(perception::GestureVote::kMaxWindowFrames)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "pipelines.gesture_vote_frames: must be 0 (the server's default) to ",
+        perception::GestureVote::kMaxWindowFrames, ", not ",
+        p.gesture_vote_frames()));
+  }
   if ((p.marker_mode() == v1::MARKER_MODE_MARKERS_ONLY ||
        p.marker_mode() == v1::MARKER_MODE_BOTH) &&
       !defaults.marker_deck) {
@@ -91,6 +98,9 @@ v1::PipelineConfig EffectivePipelines(const v1::PipelineConfig& requested,
                                          v1::MARKER_MODE_MARKERS_ONLY
                                  ? v1::GESTURE_RECOGNIZER_REGION_CNN
                                  : v1::GESTURE_RECOGNIZER_NONE);
+  }
+  if (p.gesture_vote_frames() == 0) {
+    p.set_gesture_vote_frames(defaults.gesture_vote_frames);
   }
   if (p.marker_mode() == v1::MARKER_MODE_UNSPECIFIED) {
     p.set_marker_mode(v1::MARKER_MODE_GESTURES_ONLY);
@@ -227,6 +237,13 @@ absl::StatusOr<Pipelines> BuildPipelines(const v1::OpenSession& open,
     }
     default:
       break;
+  }
+  if (recognizer) {
+    auto voted = perception::GestureVote::Create(
+        static_cast<int>(pipelines.gesture_vote_frames()),
+        std::move(recognizer));
+    if (!voted.ok()) return voted.status();
+    recognizer = *std::move(voted);
   }
   // Cards instead of hands, or before them (markers.h's PreferMarkers).
   const v1::MarkerMode marker_mode = pipelines.marker_mode();

@@ -30,6 +30,7 @@
 #include "perception/detector_gesture_recognizer.h"
 #include "perception/diver_detector.h"
 #include "perception/gesture_recognizer.h"
+#include "perception/gesture_vote.h"
 #include "perception/hand_regions.h"
 #include "perception/image_decoder.h"
 #include "perception/markers.h"
@@ -72,6 +73,8 @@ struct SessionDefaults {
   // GESTURE_RECOGNIZER_DETECTOR are refused with UNIMPLEMENTED).
   std::shared_ptr<const perception::LoadedDetectorModel> gesture_detector;
   perception::DetectorGestureOptions gesture_detection;
+  // The gesture vote of sessions that set none (gesture_vote.h).
+  int gesture_vote_frames = perception::kDefaultVoteFrames;
   // The card deck of marker modes (null: they are refused with
   // UNIMPLEMENTED).
   std::shared_ptr<const perception::MarkerCardDeck> marker_deck;

@@ -53,6 +53,7 @@ TEST(OptionsTest, ShippedExampleConfigHoldsTheBuiltInDefaults) {
   EXPECT_EQ(from_file.gesture_model, defaults.gesture_model);
   EXPECT_EQ(from_file.hand_colours, defaults.hand_colours);
   EXPECT_EQ(from_file.gesture_detector, defaults.gesture_detector);
+  EXPECT_EQ(from_file.gesture_vote_frames, defaults.gesture_vote_frames);
   EXPECT_EQ(from_file.metrics_listen, defaults.metrics_listen);
   EXPECT_EQ(from_file.log_format, defaults.log_format);
   EXPECT_EQ(from_file.marker_deck, defaults.marker_deck);
@@ -61,11 +62,13 @@ TEST(OptionsTest, ShippedExampleConfigHoldsTheBuiltInDefaults) {
 
 TEST(OptionsTest, ConfigOverridesOnlyWhatItSetsAndResolvesGrammarPaths) {
   const std::string path = ConfigFile(
-      "hold_frames: 2\ngrammar { name: \"lab\" path: \"lab.textproto\" }\n");
+      "hold_frames: 2\ngesture_vote_frames: 3\n"
+      "grammar { name: \"lab\" path: \"lab.textproto\" }\n");
   ServerOptions options;
   options.max_sessions = 7;
   ASSERT_TRUE(ApplyConfigFile(path, options).ok());
   EXPECT_EQ(options.hold_frames, 2);
+  EXPECT_EQ(options.gesture_vote_frames, 3);
   EXPECT_EQ(options.max_sessions, 7);
   ASSERT_EQ(options.grammars.size(), 1u);
   EXPECT_EQ(options.grammars[0].name, "lab");
@@ -116,6 +119,12 @@ TEST(OptionsTest, BadValuesAreNamedWithTheFile) {
               HasSubstr("setting hand_colours: unknown hand colour preset "
                         "\"skin-martian\""));
   EXPECT_EQ(options.hand_colours, ServerOptions().hand_colours);
+
+  s = ApplyConfigFile(ConfigFile("gesture_vote_frames: 0\n"), options);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(s.message()),
+              HasSubstr("setting gesture_vote_frames: must be 1-30"));
+  EXPECT_EQ(options.gesture_vote_frames, ServerOptions().gesture_vote_frames);
 
   EXPECT_EQ(ApplyConfigFile("/nonexistent.textproto", options).code(),
             absl::StatusCode::kNotFound);

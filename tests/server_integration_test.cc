@@ -31,6 +31,7 @@
 #include "gtest/gtest.h"
 #include "opencv2/imgcodecs.hpp"
 #include "opencv2/imgproc.hpp"
+#include "perception/gesture_vote.h"
 #include "sim/renderer.h"
 #include "sim/simulation.h"
 #include "tests/server_process.h"
@@ -547,6 +548,13 @@ TEST_F(ServerTest, OpenErrorsAreClear) {
     cases.push_back({"confidence out of range", o,
                      absl::StatusCode::kInvalidArgument,
                      "pipelines.gestures.min_confidence"});
+  }
+  {
+    v1::OpenSession o;
+    o.mutable_pipelines()->set_gesture_vote_frames(31);
+    cases.push_back({"vote too long", o, absl::StatusCode::kInvalidArgument,
+                     "pipelines.gesture_vote_frames: must be 0 (the server's "
+                     "default) to 30, not 31"});
   }
   {
     v1::OpenSession o;
@@ -1085,6 +1093,8 @@ TEST_F(ServerTest, DefaultSessionReportsTheSignersHandsAndDecodesTheirToken) {
   ASSERT_TRUE(stream.ok()) << stream.status();
   EXPECT_EQ((*stream)->opened().session().pipelines().gesture_recognizer(),
             v1::GESTURE_RECOGNIZER_REGION_CNN);
+  EXPECT_EQ((*stream)->opened().session().pipelines().gesture_vote_frames(),
+            static_cast<uint32_t>(perception::kDefaultVoteFrames));
   int labelled_hands = 0, found_on_them = 0, accepted = 0;
   for (int f = 0; f < simulation->frames(); ++f) {
     sim::FrameTruth truth;
