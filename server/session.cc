@@ -17,6 +17,36 @@ namespace {
 constexpr size_t kRecentInstructions = 8;
 constexpr size_t kFrameRateWindow = 32;
 
+// The pipelines a session actually runs, with the server's defaults filled in.
+v1::PipelineConfig EffectivePipelines(const v1::PipelineConfig& requested,
+                                      const SessionDefaults& defaults) {
+  v1::PipelineConfig p = requested;
+  if (p.diver_detector() == v1::DIVER_DETECTOR_UNSPECIFIED) {
+    p.set_diver_detector(defaults.diver_model ? v1::DIVER_DETECTOR_CNN
+                                              : v1::DIVER_DETECTOR_NONE);
+  }
+  // The end-to-end detector reads far more hands than region selection
+  // (docs/gestures.md), so it is the default wherever the server has one.
+  if (p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_UNSPECIFIED) {
+    if (p.marker_mode() == v1::MARKER_MODE_MARKERS_ONLY) {
+      p.set_gesture_recognizer(v1::GESTURE_RECOGNIZER_NONE);
+    } else if (defaults.gesture_detector) {
+      p.set_gesture_recognizer(v1::GESTURE_RECOGNIZER_DETECTOR);
+    } else if (defaults.gesture_model && defaults.contour_bank) {
+      p.set_gesture_recognizer(v1::GESTURE_RECOGNIZER_REGION_CNN);
+    } else {
+      p.set_gesture_recognizer(v1::GESTURE_RECOGNIZER_NONE);
+    }
+  }
+  if (p.gesture_vote_frames() == 0) {
+    p.set_gesture_vote_frames(defaults.gesture_vote_frames);
+  }
+  if (p.marker_mode() == v1::MARKER_MODE_UNSPECIFIED) {
+    p.set_marker_mode(v1::MARKER_MODE_GESTURES_ONLY);
+  }
+  return p;
+}
+
 absl::Status CheckPipelines(const v1::PipelineConfig& p,
                             const SessionDefaults& defaults) {
   if (!v1::DiverDetector_IsValid(p.diver_detector())) {
@@ -56,6 +86,20 @@ absl::Status CheckPipelines(const v1::PipelineConfig& p,
         detector ? "GESTURE_RECOGNIZER_DETECTOR, " : "",
         "GESTURE_RECOGNIZER_NONE or send client_token"));
   }
+  // The region pipeline's settings on a session that runs another
+  // recognizer would be silently unused.
+  if (p.gestures().ByteSizeLong() > 0) {
+    const v1::GestureRecognizer runs =
+        EffectivePipelines(p, defaults).gesture_recognizer();
+    if (runs != v1::GESTURE_RECOGNIZER_REGION_CNN) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "pipelines.gestures: settings of GESTURE_RECOGNIZER_REGION_CNN, but "
+          "the session runs ",
+          v1::GestureRecognizer_Name(runs),
+          "; ask for GESTURE_RECOGNIZER_REGION_CNN or leave pipelines.gestures "
+          "unset"));
+    }
+  }
   if (p.gesture_vote_frames() >
       static_cast<uint32_t>(perception::GestureVote::kMaxWindowFrames)) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -82,30 +126,6 @@ absl::Status CheckPipelines(const v1::PipelineConfig& p,
         "MARKER_MODE_BOTH to read cards first and hands otherwise"));
   }
   return absl::OkStatus();
-}
-
-// The pipelines a session actually runs, with the server's defaults filled in.
-v1::PipelineConfig EffectivePipelines(const v1::PipelineConfig& requested,
-                                      const SessionDefaults& defaults) {
-  v1::PipelineConfig p = requested;
-  if (p.diver_detector() == v1::DIVER_DETECTOR_UNSPECIFIED) {
-    p.set_diver_detector(defaults.diver_model ? v1::DIVER_DETECTOR_CNN
-                                              : v1::DIVER_DETECTOR_NONE);
-  }
-  if (p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_UNSPECIFIED) {
-    p.set_gesture_recognizer(defaults.gesture_model && defaults.contour_bank &&
-                                     p.marker_mode() !=
-                                         v1::MARKER_MODE_MARKERS_ONLY
-                                 ? v1::GESTURE_RECOGNIZER_REGION_CNN
-                                 : v1::GESTURE_RECOGNIZER_NONE);
-  }
-  if (p.gesture_vote_frames() == 0) {
-    p.set_gesture_vote_frames(defaults.gesture_vote_frames);
-  }
-  if (p.marker_mode() == v1::MARKER_MODE_UNSPECIFIED) {
-    p.set_marker_mode(v1::MARKER_MODE_GESTURES_ONLY);
-  }
-  return p;
 }
 
 // OpenCV reports input it cannot take by throwing. One odd frame must not

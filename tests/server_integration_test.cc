@@ -536,6 +536,8 @@ TEST_F(ServerTest, OpenErrorsAreClear) {
   }
   {
     v1::OpenSession o;
+    o.mutable_pipelines()->set_gesture_recognizer(
+        v1::GESTURE_RECOGNIZER_REGION_CNN);
     o.mutable_pipelines()->mutable_gestures()->add_hand_colours("glove-red");
     cases.push_back({"unknown hand colour", o,
                      absl::StatusCode::kInvalidArgument,
@@ -544,10 +546,21 @@ TEST_F(ServerTest, OpenErrorsAreClear) {
   }
   {
     v1::OpenSession o;
+    o.mutable_pipelines()->set_gesture_recognizer(
+        v1::GESTURE_RECOGNIZER_REGION_CNN);
     o.mutable_pipelines()->mutable_gestures()->set_min_confidence(1.5f);
     cases.push_back({"confidence out of range", o,
                      absl::StatusCode::kInvalidArgument,
                      "pipelines.gestures.min_confidence"});
+  }
+  {
+    v1::OpenSession o;
+    o.mutable_pipelines()->mutable_gestures()->add_hand_colours("glove-blue");
+    cases.push_back({"region settings for the default detector", o,
+                     absl::StatusCode::kInvalidArgument,
+                     "pipelines.gestures: settings of "
+                     "GESTURE_RECOGNIZER_REGION_CNN, but the session runs "
+                     "GESTURE_RECOGNIZER_DETECTOR"});
   }
   {
     v1::OpenSession o;
@@ -1065,8 +1078,9 @@ TEST_F(ServerTest, DefaultSessionDetectsAndTracksASyntheticDiver) {
 }
 
 // A diver 2 m away in the pool signing gestures.md's first instruction,
-// streamed as JPEG through the default session: the region pipeline reports
-// the hands on the diver's hands with their sides, and the decoder sees
+// streamed as JPEG through the default session: the gesture detector
+// reports the hands on the diver's hands with their sides, and the decoder
+// sees
 // exactly the token those hands make. (Whether the six instructions come
 // out exactly is an accuracy figure, measured by diverlink-eval gestures:
 // docs/gestures.md.)
@@ -1092,7 +1106,7 @@ TEST_F(ServerTest, DefaultSessionReportsTheSignersHandsAndDecodesTheirToken) {
   auto stream = SessionStream::Open(*stub_, open, absl::Seconds(120));
   ASSERT_TRUE(stream.ok()) << stream.status();
   EXPECT_EQ((*stream)->opened().session().pipelines().gesture_recognizer(),
-            v1::GESTURE_RECOGNIZER_REGION_CNN);
+            v1::GESTURE_RECOGNIZER_DETECTOR);
   EXPECT_EQ((*stream)->opened().session().pipelines().gesture_vote_frames(),
             static_cast<uint32_t>(perception::kDefaultVoteFrames));
   int labelled_hands = 0, found_on_them = 0, accepted = 0;
@@ -1106,7 +1120,7 @@ TEST_F(ServerTest, DefaultSessionReportsTheSignersHandsAndDecodesTheirToken) {
     const v1::HandDetection* left = nullptr;
     const v1::HandDetection* right = nullptr;
     for (const v1::HandDetection& h : r->hands()) {
-      EXPECT_EQ(h.source(), v1::DETECTION_SOURCE_REGION_CNN);
+      EXPECT_EQ(h.source(), v1::DETECTION_SOURCE_DETECTOR);
       EXPECT_NE(h.gesture(), v1::GESTURE_UNSPECIFIED);
       (h.side() == v1::HAND_SIDE_LEFT ? left : right) = &h;
     }
@@ -1135,16 +1149,16 @@ TEST_F(ServerTest, DefaultSessionReportsTheSignersHandsAndDecodesTheirToken) {
   EXPECT_GE(accepted, 1) << "the recognised tokens reach the decoder";
 }
 
-// Pipeline B with the built-in models/gesture-detector: a session asking
-// for it opens and reads a signer's hands, reported as the detector's.
-TEST_F(ServerTest, BuiltinGestureDetectorReadsASignersHands) {
+// Pipeline A, the paper's region selection and gesture CNN: a session
+// asking for it opens and reads a signer's hands, reported as its own.
+TEST_F(ServerTest, RegionPipelineReadsASignersHands) {
   auto simulation = sim::Simulation::Create(PoolSigner(20));
   ASSERT_TRUE(simulation.ok()) << simulation.status();
   sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
   v1::OpenSession open;
-  open.set_session_id("builtin-pipeline-b");
+  open.set_session_id("pipeline-a");
   open.mutable_pipelines()->set_gesture_recognizer(
-      v1::GESTURE_RECOGNIZER_DETECTOR);
+      v1::GESTURE_RECOGNIZER_REGION_CNN);
   auto stream = SessionStream::Open(*stub_, open, absl::Seconds(60));
   ASSERT_TRUE(stream.ok()) << stream.status();
   int hands = 0;
@@ -1154,7 +1168,7 @@ TEST_F(ServerTest, BuiltinGestureDetectorReadsASignersHands) {
     ASSERT_TRUE(r.ok()) << r.status();
     ASSERT_EQ(r->status().code(), 0) << r->status().message();
     for (const v1::HandDetection& h : r->hands()) {
-      EXPECT_EQ(h.source(), v1::DETECTION_SOURCE_DETECTOR);
+      EXPECT_EQ(h.source(), v1::DETECTION_SOURCE_REGION_CNN);
       ++hands;
     }
   }
@@ -1672,14 +1686,24 @@ TEST(GestureDetectorTest, DetectorSessionReportsHandsOfTheDetector) {
     }
     EXPECT_TRUE(r->has_observed_token());
   }
-  // The default recognizer is still the region pipeline.
+  // The setting's detector is also the default recognizer; the region
+  // pipeline is there for a session that asks.
   v1::OpenSession plain;
-  plain.set_session_id("pipeline-a");
-  auto region = SessionStream::Open(*stub, plain, absl::Seconds(30));
+  plain.set_session_id("default-pipeline");
+  auto by_default = SessionStream::Open(*stub, plain, absl::Seconds(30));
+  ASSERT_TRUE(by_default.ok()) << by_default.status();
+  EXPECT_EQ((*by_default)->opened().session().pipelines().gesture_recognizer(),
+            v1::GESTURE_RECOGNIZER_DETECTOR);
+  v1::OpenSession asking_for_a = plain;
+  asking_for_a.set_session_id("pipeline-a");
+  asking_for_a.mutable_pipelines()->set_gesture_recognizer(
+      v1::GESTURE_RECOGNIZER_REGION_CNN);
+  auto region = SessionStream::Open(*stub, asking_for_a, absl::Seconds(30));
   ASSERT_TRUE(region.ok()) << region.status();
   EXPECT_EQ((*region)->opened().session().pipelines().gesture_recognizer(),
             v1::GESTURE_RECOGNIZER_REGION_CNN);
   stream->reset();
+  by_default->reset();
   region->reset();
   EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
 }
