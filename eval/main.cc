@@ -10,7 +10,7 @@
 //                  --split=val|test [--episodes=40] [--frames=10]
 //   diverlink-eval diver [--model=...] --real=../shared/data/real/pool-diver
 //   diverlink-eval gestures --split=val|test [--episodes=40] [--frames=60]
-//                  [--pipeline=region|detector] [--hold_frames=10]
+//                  [--pipeline=detector|region] [--hold_frames=10]
 //                  [--vote_frames=5]
 //                  region:   [--gesture_model=FILE] [--hand_colours=...]
 //                  detector: [--gesture_detector=FILE]
@@ -67,9 +67,10 @@ ABSL_FLAG(std::string, gesture_model, "",
           "empty: the built-in gesture-cnn.");
 ABSL_FLAG(std::string, hand_colours, "skin-air,skin-water",
           "gestures: hand colour presets of the region selector.");
-ABSL_FLAG(std::string, pipeline, "region",
-          "gestures: region (pipeline A: region selection + the gesture CNN) "
-          "or detector (pipeline B: an end-to-end gesture detector).");
+ABSL_FLAG(std::string, pipeline, "detector",
+          "gestures: detector (pipeline B: an end-to-end gesture detector, "
+          "the server's default) or region (pipeline A: region selection + "
+          "the gesture CNN).");
 ABSL_FLAG(std::string, gesture_detector, "",
           "gestures, --pipeline=detector: the detector's description "
           "(detector_model.proto, gesture class names); empty: the built-in "
