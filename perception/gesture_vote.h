@@ -48,8 +48,6 @@ class GestureVote : public GestureRecognizer {
       const cv::Mat& bgr, absl::Time time) override;
   void Reset() override;
 
-  int window_frames() const { return window_frames_; }
-
  private:
   struct Seen {
     std::optional<fsm::Gesture> gesture;  // None: no hand on the side.
