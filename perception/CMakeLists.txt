@@ -40,7 +40,7 @@ configure_file(builtin_marker_deck.cc.in ${CMAKE_CURRENT_BINARY_DIR}/builtin_mar
 
 add_library(diverlink_perception STATIC
   image_decoder.cc mdpm.cc mdpm_detector.cc box_tracker.cc detector_outputs.cc onnx_detector.cc onnx_network.cc onnx_classifier.cc
-  gesture_recognizer.cc hand_regions.cc region_gesture_recognizer.cc detector_gesture_recognizer.cc gesture_vote.cc
+  gesture_recognizer.cc hand_regions.cc gesture_classifier.cc region_gesture_recognizer.cc detector_gesture_recognizer.cc gesture_vote.cc
   markers.cc ${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc ${CMAKE_CURRENT_BINARY_DIR}/builtin_contour_bank.cc
   ${CMAKE_CURRENT_BINARY_DIR}/builtin_marker_deck.cc)
 target_include_directories(diverlink_perception PUBLIC ${PROJECT_SOURCE_DIR})

@@ -1,11 +1,9 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "perception/region_gesture_recognizer.h"
 
-#include <algorithm>
 #include <utility>
 
 #include "absl/status/status.h"
-#include "absl/strings/str_cat.h"
 
 namespace diverlink::perception {
 
@@ -13,30 +11,19 @@ absl::StatusOr<std::unique_ptr<RegionGestureRecognizer>>
 RegionGestureRecognizer::Create(
     RegionGestureOptions options, std::shared_ptr<const ContourBank> bank,
     std::shared_ptr<const LoadedDetectorModel> classifier) {
-  if (bank == nullptr || classifier == nullptr) {
+  if (bank == nullptr) {
     return absl::InvalidArgumentError(
-        "region gesture recognizer: needs a contour bank and a classifier");
+        "region gesture recognizer: needs a contour bank");
   }
-  const auto& names = classifier->description.class_names();
-  bool gestures = names.size() == fsm::kGestureCount;
-  for (int i = 0; gestures && i < names.size(); ++i) {
-    gestures = names[i] == fsm::GestureName(static_cast<fsm::Gesture>(i));
-  }
-  if (!gestures) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        classifier->source,
-        ": class_names must be the ten gestures in gestures.md order (zero, "
-        "one, two, three, four, five, left, right, pic, ok)"));
-  }
-  auto onnx = OnnxClassifier::Create(std::move(classifier));
-  if (!onnx.ok()) return onnx.status();
+  auto gestures = GestureClassifier::Create(std::move(classifier));
+  if (!gestures.ok()) return gestures.status();
   return std::unique_ptr<RegionGestureRecognizer>(new RegionGestureRecognizer(
-      std::move(options), std::move(bank), *std::move(onnx)));
+      std::move(options), std::move(bank), *std::move(gestures)));
 }
 
 RegionGestureRecognizer::RegionGestureRecognizer(
     RegionGestureOptions options, std::shared_ptr<const ContourBank> bank,
-    std::unique_ptr<OnnxClassifier> classifier)
+    std::unique_ptr<GestureClassifier> classifier)
     : options_(std::move(options)),
       selector_(options_.regions, std::move(bank)),
       classifier_(std::move(classifier)) {}
@@ -48,16 +35,11 @@ absl::StatusOr<std::vector<HandDetection>> RegionGestureRecognizer::Recognize(
   regions_ = *std::move(regions);
   std::vector<HandCandidate> candidates;
   for (const HandRegion& region : regions_) {
-    if (absl::Status s = classifier_->Classify(bgr, region.box, probabilities_);
-        !s.ok()) {
-      return s;
+    absl::StatusOr<HandCandidate> hand = classifier_->Classify(bgr, region.box);
+    if (!hand.ok()) return hand.status();
+    if (hand->confidence >= options_.min_confidence) {
+      candidates.push_back(*hand);
     }
-    const auto best =
-        std::max_element(probabilities_.begin(), probabilities_.end());
-    if (*best < options_.min_confidence) continue;
-    candidates.push_back(
-        {region.box, static_cast<fsm::Gesture>(best - probabilities_.begin()),
-         *best});
   }
   std::vector<HandDetection> hands =
       AssignSides(std::move(candidates), bgr.cols, options_.min_same_class_gap);

@@ -2,7 +2,7 @@
 //
 // The paper's own gesture pipeline (pipeline A): hand regions from colour,
 // contours and a contour bank (hand_regions.h), each region cropped and
-// classified by the 32x32 CNN (onnx_classifier.h), then the diver's two
+// classified by the 32x32 CNN (gesture_classifier.h), then the diver's two
 // hands picked and their sides named (gesture_recognizer.h). The hands it
 // reports are cached for the next frames' outlier rejection.
 
@@ -13,9 +13,9 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "perception/gesture_classifier.h"
 #include "perception/gesture_recognizer.h"
 #include "perception/hand_regions.h"
-#include "perception/onnx_classifier.h"
 
 namespace diverlink::perception {
 
@@ -31,8 +31,8 @@ struct RegionGestureOptions {
 
 class RegionGestureRecognizer : public GestureRecognizer {
  public:
-  // INVALID_ARGUMENT when `classifier` is not a crop classifier of the ten
-  // gestures (class_names in gestures.md order).
+  // INVALID_ARGUMENT without a bank, or when `classifier` is not a crop
+  // classifier of the ten gestures (GestureClassifier::Create).
   static absl::StatusOr<std::unique_ptr<RegionGestureRecognizer>> Create(
       RegionGestureOptions options, std::shared_ptr<const ContourBank> bank,
       std::shared_ptr<const LoadedDetectorModel> classifier);
@@ -47,13 +47,12 @@ class RegionGestureRecognizer : public GestureRecognizer {
  private:
   RegionGestureRecognizer(RegionGestureOptions options,
                           std::shared_ptr<const ContourBank> bank,
-                          std::unique_ptr<OnnxClassifier> classifier);
+                          std::unique_ptr<GestureClassifier> classifier);
 
   RegionGestureOptions options_;
   HandRegionSelector selector_;
-  std::unique_ptr<OnnxClassifier> classifier_;
+  std::unique_ptr<GestureClassifier> classifier_;
   std::vector<HandRegion> regions_;
-  std::vector<float> probabilities_;
 };
 
 }  // namespace diverlink::perception
