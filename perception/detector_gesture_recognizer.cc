@@ -13,7 +13,8 @@ namespace diverlink::perception {
 absl::StatusOr<std::unique_ptr<DetectorGestureRecognizer>>
 DetectorGestureRecognizer::Create(
     DetectorGestureOptions options,
-    std::shared_ptr<const LoadedDetectorModel> model) {
+    std::shared_ptr<const LoadedDetectorModel> model,
+    std::shared_ptr<const LoadedDetectorModel> classifier) {
   if (model == nullptr) {
     return absl::InvalidArgumentError(
         "detector gesture recognizer: needs a model");
@@ -38,17 +39,25 @@ DetectorGestureRecognizer::Create(
   }
   auto boxes = OnnxBoxDetector::Create(std::move(model), std::move(reported));
   if (!boxes.ok()) return boxes.status();
+  std::unique_ptr<GestureClassifier> rereader;
+  if (classifier != nullptr) {
+    auto created = GestureClassifier::Create(std::move(classifier));
+    if (!created.ok()) return created.status();
+    rereader = *std::move(created);
+  }
   return std::unique_ptr<DetectorGestureRecognizer>(
       new DetectorGestureRecognizer(std::move(options), *std::move(boxes),
-                                    std::move(gestures)));
+                                    std::move(gestures), std::move(rereader)));
 }
 
 DetectorGestureRecognizer::DetectorGestureRecognizer(
     DetectorGestureOptions options, OnnxBoxDetector boxes,
-    std::vector<std::optional<fsm::Gesture>> gestures)
+    std::vector<std::optional<fsm::Gesture>> gestures,
+    std::unique_ptr<GestureClassifier> classifier)
     : options_(std::move(options)),
       boxes_(std::move(boxes)),
-      gestures_(std::move(gestures)) {}
+      gestures_(std::move(gestures)),
+      classifier_(std::move(classifier)) {}
 
 absl::StatusOr<std::vector<HandDetection>> DetectorGestureRecognizer::Recognize(
     const cv::Mat& bgr, absl::Time /*time*/) {
@@ -57,7 +66,14 @@ absl::StatusOr<std::vector<HandDetection>> DetectorGestureRecognizer::Recognize(
   std::vector<HandCandidate> candidates;
   candidates.reserve(found->size());
   for (const ClassDetection& d : *found) {
-    candidates.push_back({d.box, *gestures_[d.class_index], d.confidence});
+    if (classifier_ == nullptr) {
+      candidates.push_back({d.box, *gestures_[d.class_index], d.confidence});
+      continue;
+    }
+    absl::StatusOr<HandCandidate> hand = classifier_->Classify(bgr, d.box);
+    if (!hand.ok()) return hand.status();
+    hand->confidence *= d.confidence;
+    candidates.push_back(*hand);
   }
   return AssignSides(std::move(candidates), bgr.cols,
                      options_.min_same_class_gap);

@@ -8,6 +8,7 @@
 
 #include "perception/detector_gesture_recognizer.h"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -16,6 +17,7 @@
 #include "gtest/gtest.h"
 #include "opencv2/imgproc.hpp"
 #include "perception/builtin_models.h"
+#include "perception/gesture_classifier.h"
 
 namespace diverlink::perception {
 namespace {
@@ -129,6 +131,59 @@ TEST_F(DetectorGestureRecognizerTest, RefusesModelsWithoutGesturesOrOfCrops) {
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(refused.status().message(), HasSubstr("crop classifier"));
   EXPECT_THAT(refused.status().message(), HasSubstr("builtin:gesture-cnn"));
+}
+
+// With the 32x32 CNN re-reading each box: the detector's boxes, the CNN's
+// gestures, and confidences that are the product of both.
+TEST_F(DetectorGestureRecognizerTest, ClassifierRereadsEachDetectedHand) {
+  auto model = Load("five", "ok");
+  ASSERT_TRUE(model.ok()) << model.status();
+  auto cnn = LoadBuiltinDetectorModel(kDefaultGestureModel);
+  ASSERT_TRUE(cnn.ok()) << cnn.status();
+  auto detector_only = DetectorGestureRecognizer::Create({}, *model);
+  ASSERT_TRUE(detector_only.ok()) << detector_only.status();
+  auto reread = DetectorGestureRecognizer::Create({}, *model, *cnn);
+  ASSERT_TRUE(reread.ok()) << reread.status();
+  ASSERT_NE((*reread)->classifier_model(), nullptr);
+  EXPECT_EQ((*reread)->classifier_model()->source, "builtin:gesture-cnn");
+  EXPECT_EQ((*detector_only)->classifier_model(), nullptr);
+  auto classifier = GestureClassifier::Create(*cnn);
+  ASSERT_TRUE(classifier.ok()) << classifier.status();
+
+  cv::Mat frame(480, 640, CV_8UC3, cv::Scalar(20, 20, 20));
+  cv::rectangle(frame, cv::Rect(88, 168, 80, 80), cv::Scalar(255, 255, 255),
+                cv::FILLED);
+  cv::rectangle(frame, cv::Rect(488, 168, 80, 80), cv::Scalar(0, 230, 255),
+                cv::FILLED);
+  auto found = (*detector_only)->Recognize(frame, absl::Now());
+  ASSERT_TRUE(found.ok()) << found.status();
+  auto hands = (*reread)->Recognize(frame, absl::Now());
+  ASSERT_TRUE(hands.ok()) << hands.status();
+  ASSERT_EQ(hands->size(), 2u);
+  ASSERT_EQ(found->size(), 2u);
+  for (const HandDetection& h : *hands) {
+    const auto same_side =
+        std::find_if(found->begin(), found->end(),
+                     [&](const HandDetection& f) { return f.side == h.side; });
+    ASSERT_NE(same_side, found->end());
+    EXPECT_EQ(h.box, same_side->box);
+    auto cnn_reading = (*classifier)->Classify(frame, h.box);
+    ASSERT_TRUE(cnn_reading.ok()) << cnn_reading.status();
+    EXPECT_EQ(h.gesture, cnn_reading->gesture);
+    EXPECT_FLOAT_EQ(h.confidence,
+                    same_side->confidence * cnn_reading->confidence);
+  }
+}
+
+TEST_F(DetectorGestureRecognizerTest, RefusesAClassifierThatIsNotOfGestures) {
+  auto model = Load("five", "ok");
+  ASSERT_TRUE(model.ok()) << model.status();
+  // A detector, not a ten-gesture crop classifier.
+  auto refused = DetectorGestureRecognizer::Create({}, *model, *model);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(refused.status().message(),
+              HasSubstr("class_names must be the ten gestures"));
+  EXPECT_THAT(refused.status().message(), HasSubstr("model.textproto"));
 }
 
 // training_test's one-step export of the real architecture (the centre
