@@ -32,6 +32,8 @@ absl::StatusOr<std::vector<HandDetection>> GestureVote::Recognize(
     const cv::Mat& bgr, absl::Time time) {
   auto hands = hands_->Recognize(bgr, time);
   if (!hands.ok()) return hands;
+  if (last_time_ && time - *last_time_ > kMaxGap) ForgetVotes();
+  last_time_ = time;
   for (HandSide side : {HandSide::kLeft, HandSide::kRight}) {
     const HandDetection* on_side = nullptr;
     for (const HandDetection& h : *hands) {
@@ -44,11 +46,16 @@ absl::StatusOr<std::vector<HandDetection>> GestureVote::Recognize(
 }
 
 void GestureVote::Reset() {
+  ForgetVotes();
+  last_time_.reset();
+  hands_->Reset();
+}
+
+void GestureVote::ForgetVotes() {
   for (SideHistory& side : sides_) {
     side.frames.clear();
     side.next = 0;
   }
-  hands_->Reset();
 }
 
 void GestureVote::Record(HandSide side, const HandDetection* hand) {

@@ -12,6 +12,8 @@
 // frames (a frame without a hand on that side adds nothing); a tie goes to
 // the newest frame's gesture. A new gesture therefore takes over once it
 // out-scores the old one inside the window: after about half the window.
+// Frames more than kMaxGap apart (a dropped link the client resumed after,
+// a paused camera) do not vote together: the vote starts over.
 
 #ifndef DIVERLINK_PERCEPTION_GESTURE_VOTE_H_
 #define DIVERLINK_PERCEPTION_GESTURE_VOTE_H_
@@ -22,19 +24,27 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "absl/time/time.h"
 #include "perception/gesture_recognizer.h"
 
 namespace diverlink::perception {
 
-// The server's and the evaluation's window, chosen on the sim's val split
-// (docs/gestures.md).
+// The windows the server and the evaluation use unless told, chosen on the
+// sim's val split (docs/gestures.md): the detector's and the region
+// pipeline's own readings gain from a vote over 5 frames; the gesture CNN's
+// readings of the detector's hands do not (the vote only lags them).
 inline constexpr int kDefaultVoteFrames = 5;
+inline constexpr int kDefaultVoteFramesDetectorCnn = 1;
 
 class GestureVote : public GestureRecognizer {
  public:
   // The largest window accepted (seconds of video at any frame rate the
   // decoder's hold makes sense for).
   static constexpr int kMaxWindowFrames = 30;
+  // A longer pause between two frames' times starts the vote over: the
+  // diver may have changed gestures unseen. Far above a frame interval at
+  // any camera rate the decoder's hold makes sense for.
+  static constexpr absl::Duration kMaxGap = absl::Seconds(1);
 
   // INVALID_ARGUMENT unless 1 <= window_frames <= kMaxWindowFrames; 1 passes
   // the hands through as they are.
@@ -60,12 +70,14 @@ class GestureVote : public GestureRecognizer {
   };
 
   GestureVote(int window_frames, std::unique_ptr<GestureRecognizer> hands);
+  void ForgetVotes();
   void Record(HandSide side, const HandDetection* hand);
   void Rename(HandDetection& hand) const;
 
   int window_frames_;
   std::unique_ptr<GestureRecognizer> hands_;
-  std::array<SideHistory, 2> sides_;  // Indexed by HandSide.
+  std::array<SideHistory, 2> sides_;     // Indexed by HandSide.
+  std::optional<absl::Time> last_time_;  // Of the last frame recorded.
 };
 
 }  // namespace diverlink::perception

@@ -2,8 +2,8 @@
 //
 // The gesture vote over a scripted recognizer: a misread frame inside a hold
 // is outvoted, a new gesture takes over once it out-scores the old one,
-// hands are never invented, errors and Reset behave, bad windows are
-// refused.
+// hands are never invented, a long pause starts the vote over, errors and
+// Reset behave, bad windows are refused.
 
 #include "perception/gesture_vote.h"
 
@@ -166,6 +166,38 @@ TEST_F(GestureVoteTest, ResetForgetsTheVotesAndResetsTheWrappedRecognizer) {
                  /*reset_after_first=*/true);
   EXPECT_EQ(resets_, 1);
   EXPECT_EQ((*out[1])[0].gesture, Gesture::kPic);
+}
+
+TEST_F(GestureVoteTest, APauseLongerThanMaxGapStartsTheVoteOver) {
+  for (const absl::Duration pause :
+       {GestureVote::kMaxGap, GestureVote::kMaxGap + absl::Milliseconds(1)}) {
+    auto vote = GestureVote::Create(
+        5, std::make_unique<ScriptedRecognizer>(
+               std::deque<absl::StatusOr<std::vector<HandDetection>>>{
+                   Left(Gesture::kOk), Left(Gesture::kOk),
+                   Left(Gesture::kPic, 0.5f), Left(Gesture::kPic, 0.5f)},
+               &resets_));
+    ASSERT_TRUE(vote.ok()) << vote.status();
+    const absl::Time t = absl::UnixEpoch();
+    ASSERT_TRUE((*vote)->Recognize(image_, t).ok());
+    ASSERT_TRUE((*vote)->Recognize(image_, t + absl::Milliseconds(100)).ok());
+    // After the pause, a pic against the two oks before it.
+    const absl::Time resumed = t + absl::Milliseconds(100) + pause;
+    auto after = (*vote)->Recognize(image_, resumed);
+    ASSERT_TRUE(after.ok()) << after.status();
+    ASSERT_EQ(after->size(), 1u);
+    const bool over = pause > GestureVote::kMaxGap;
+    EXPECT_EQ((*after)[0].gesture, over ? Gesture::kPic : Gesture::kOk)
+        << "pause " << pause;
+    // Once over, only the frames since the pause vote (two pics at 0.5
+    // lose to two oks at 1 otherwise).
+    auto next = (*vote)->Recognize(image_, resumed + absl::Milliseconds(100));
+    ASSERT_TRUE(next.ok()) << next.status();
+    ASSERT_EQ(next->size(), 1u);
+    EXPECT_EQ((*next)[0].gesture, over ? Gesture::kPic : Gesture::kOk);
+    EXPECT_FLOAT_EQ((*next)[0].confidence, over ? 0.5f : 2.0f / 4);
+  }
+  EXPECT_EQ(resets_, 0);  // The wrapped recognizer minds its own gaps.
 }
 
 TEST(GestureVoteCreateTest, RefusesBadWindowsAndNoRecognizer) {
