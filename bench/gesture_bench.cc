@@ -3,8 +3,9 @@
 // Gesture pipeline speed on one core (the targets at 640x480, JPEG
 // decode included: pipeline A, region selection + the 32x32 CNN, >= 200
 // frames/s; pipeline B, the end-to-end detector, >= 60): a 640x480 pool
-// frame of a diver signing, decoded and recognised per iteration; also
-// region selection alone. Pipeline B runs the built-in gesture-detector, or
+// frame of a diver signing, decoded and recognised per iteration; also the
+// detector with the CNN re-reading its hands (the server's default) and
+// region selection alone. The detector is the built-in gesture-detector, or
 // the description in $DIVERLINK_GESTURE_DETECTOR.
 
 #include <cstdlib>
@@ -86,13 +87,18 @@ void BM_RegionCnnDecodeAndRecognize(benchmark::State& state) {
 }
 BENCHMARK(BM_RegionCnnDecodeAndRecognize)->Unit(benchmark::kMillisecond);
 
+absl::StatusOr<std::shared_ptr<const perception::LoadedDetectorModel>>
+GestureDetector() {
+  const char* path = std::getenv("DIVERLINK_GESTURE_DETECTOR");
+  return path != nullptr && *path != '\0'
+             ? perception::LoadDetectorModel(path)
+             : perception::LoadBuiltinDetectorModel(
+                   perception::kDefaultGestureDetector);
+}
+
 void BM_DetectorDecodeAndRecognize(benchmark::State& state) {
   cv::setNumThreads(1);
-  const char* path = std::getenv("DIVERLINK_GESTURE_DETECTOR");
-  auto model = path != nullptr && *path != '\0'
-                   ? perception::LoadDetectorModel(path)
-                   : perception::LoadBuiltinDetectorModel(
-                         perception::kDefaultGestureDetector);
+  auto model = GestureDetector();
   if (!model.ok()) {
     state.SkipWithError(std::string(model.status().message()).c_str());
     return;
@@ -101,6 +107,21 @@ void BM_DetectorDecodeAndRecognize(benchmark::State& state) {
                      perception::DetectorGestureRecognizer::Create({}, *model));
 }
 BENCHMARK(BM_DetectorDecodeAndRecognize)->Unit(benchmark::kMillisecond);
+
+// The server's default: the detector's hands re-read by the 32x32 CNN.
+void BM_DetectorCnnDecodeAndRecognize(benchmark::State& state) {
+  cv::setNumThreads(1);
+  auto model = GestureDetector();
+  auto cnn =
+      perception::LoadBuiltinDetectorModel(perception::kDefaultGestureModel);
+  if (!model.ok() || !cnn.ok()) {
+    state.SkipWithError("cannot load the gesture detector or the CNN");
+    return;
+  }
+  DecodeAndRecognize(
+      state, perception::DetectorGestureRecognizer::Create({}, *model, *cnn));
+}
+BENCHMARK(BM_DetectorCnnDecodeAndRecognize)->Unit(benchmark::kMillisecond);
 
 void BM_RegionSelectionOnly(benchmark::State& state) {
   cv::setNumThreads(1);

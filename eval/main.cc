@@ -10,10 +10,11 @@
 //                  --split=val|test [--episodes=40] [--frames=10]
 //   diverlink-eval diver [--model=...] --real=../shared/data/real/pool-diver
 //   diverlink-eval gestures --split=val|test [--episodes=40] [--frames=60]
-//                  [--pipeline=detector|region] [--hold_frames=10]
-//                  [--vote_frames=5]
-//                  region:   [--gesture_model=FILE] [--hand_colours=...]
-//                  detector: [--gesture_detector=FILE]
+//                  [--pipeline=detector-cnn|detector|region]
+//                  [--hold_frames=10] [--vote_frames=N]
+//                  region, detector-cnn: [--gesture_model=FILE]
+//                  region:   [--hand_colours=...]
+//                  detector, detector-cnn: [--gesture_detector=FILE]
 //   diverlink-eval gestures [--pipeline=...] --real=../shared/data/real
 //   diverlink-eval markers --split=val|test [--episodes_per_cell=4]
 //                  [--frames=40] [--out_dir=DIR] [--gesture_model=FILE]
@@ -67,22 +68,24 @@ ABSL_FLAG(std::string, gesture_model, "",
           "empty: the built-in gesture-cnn.");
 ABSL_FLAG(std::string, hand_colours, "skin-air,skin-water",
           "gestures: hand colour presets of the region selector.");
-ABSL_FLAG(std::string, pipeline, "detector",
-          "gestures: detector (pipeline B: an end-to-end gesture detector, "
-          "the server's default) or region (pipeline A: region selection + "
-          "the gesture CNN).");
+ABSL_FLAG(std::string, pipeline, "detector-cnn",
+          "gestures: detector-cnn (the gesture detector finds the hands, the "
+          "gesture CNN reads them: the server's default), detector (pipeline "
+          "B: the end-to-end gesture detector alone) or region (pipeline A: "
+          "region selection + the gesture CNN).");
 ABSL_FLAG(std::string, gesture_detector, "",
-          "gestures, --pipeline=detector: the detector's description "
+          "gestures, --pipeline=detector(-cnn): the detector's description "
           "(detector_model.proto, gesture class names); empty: the built-in "
           "gesture-detector.");
 ABSL_FLAG(int, episodes_per_cell, 4,
           "markers: episodes per (water preset, distance) cell.");
 ABSL_FLAG(int, hold_frames, 10,
           "gestures: the decoder's hold for the instruction videos.");
-ABSL_FLAG(int, vote_frames, diverlink::perception::kDefaultVoteFrames,
+ABSL_FLAG(int, vote_frames, 0,
           "gestures: each hand's gesture is voted over its side's last this "
-          "many frames (perception/gesture_vote.h; 1: each frame alone); the "
-          "default is the server's.");
+          "many frames (perception/gesture_vote.h; 1: each frame alone); 0: "
+          "the server's default for the pipeline (1 for detector-cnn, 5 for "
+          "the others).");
 
 namespace {
 
@@ -147,12 +150,19 @@ int Diver() {
   return s.ok() ? 0 : Fail(s);
 }
 
-absl::StatusOr<diverlink::eval::RecognizerFactory> RegionRecognizers() {
+absl::StatusOr<
+    std::shared_ptr<const diverlink::perception::LoadedDetectorModel>>
+GestureModel() {
   namespace perception = diverlink::perception;
   const std::string path = absl::GetFlag(FLAGS_gesture_model);
-  auto model = path.empty() ? perception::LoadBuiltinDetectorModel(
-                                  perception::kDefaultGestureModel)
-                            : perception::LoadDetectorModel(path);
+  return path.empty() ? perception::LoadBuiltinDetectorModel(
+                            perception::kDefaultGestureModel)
+                      : perception::LoadDetectorModel(path);
+}
+
+absl::StatusOr<diverlink::eval::RecognizerFactory> RegionRecognizers() {
+  namespace perception = diverlink::perception;
+  auto model = GestureModel();
   if (!model.ok()) return model.status();
   auto bank = perception::BuiltinContourBank();
   if (!bank.ok()) return bank.status();
@@ -170,7 +180,10 @@ absl::StatusOr<diverlink::eval::RecognizerFactory> RegionRecognizers() {
       });
 }
 
-absl::StatusOr<diverlink::eval::RecognizerFactory> DetectorRecognizers() {
+// The gesture detector's hands; with `reread_with_cnn`, each read again by
+// the gesture CNN (--gesture_model).
+absl::StatusOr<diverlink::eval::RecognizerFactory> DetectorRecognizers(
+    bool reread_with_cnn) {
   namespace perception = diverlink::perception;
   const std::string path = absl::GetFlag(FLAGS_gesture_detector);
   auto model = path.empty() ? perception::LoadBuiltinDetectorModel(
@@ -181,31 +194,46 @@ absl::StatusOr<diverlink::eval::RecognizerFactory> DetectorRecognizers() {
         model.status().code(),
         absl::StrCat("--gesture_detector: ", model.status().message()));
   }
+  std::shared_ptr<const perception::LoadedDetectorModel> reread;
+  if (reread_with_cnn) {
+    auto cnn = GestureModel();
+    if (!cnn.ok()) return cnn.status();
+    reread = *std::move(cnn);
+  }
   const perception::DetectorGestureOptions options;
   // Checked once here rather than by every video.
-  if (auto probe =
-          perception::DetectorGestureRecognizer::Create(options, *model);
+  if (auto probe = perception::DetectorGestureRecognizer::Create(
+          options, *model, reread);
       !probe.ok()) {
     return probe.status();
   }
   return diverlink::eval::RecognizerFactory(
-      [options, model = *model]()
+      [options, model = *model, reread]()
           -> absl::StatusOr<std::unique_ptr<perception::GestureRecognizer>> {
-        return perception::DetectorGestureRecognizer::Create(options, model);
+        return perception::DetectorGestureRecognizer::Create(options, model,
+                                                             reread);
       });
 }
 
 int Gestures() {
   const std::string pipeline = absl::GetFlag(FLAGS_pipeline);
-  if (pipeline != "region" && pipeline != "detector") {
-    return Fail(absl::InvalidArgumentError(absl::StrCat(
-        "--pipeline: region or detector, not \"", pipeline, "\"")));
+  if (pipeline != "region" && pipeline != "detector" &&
+      pipeline != "detector-cnn") {
+    return Fail(absl::InvalidArgumentError(
+        absl::StrCat("--pipeline: detector-cnn, detector or region, not \"",
+                     pipeline, "\"")));
   }
-  auto hands =
-      pipeline == "region" ? RegionRecognizers() : DetectorRecognizers();
+  auto hands = pipeline == "region"
+                   ? RegionRecognizers()
+                   : DetectorRecognizers(pipeline == "detector-cnn");
   if (!hands.ok()) return Fail(hands.status());
   const diverlink::eval::RecognizerFactory make =
-      [hands = *std::move(hands), vote = absl::GetFlag(FLAGS_vote_frames)]()
+      [hands = *std::move(hands),
+       vote = absl::GetFlag(FLAGS_vote_frames) != 0
+                  ? absl::GetFlag(FLAGS_vote_frames)
+              : pipeline == "detector-cnn"
+                  ? diverlink::perception::kDefaultVoteFramesDetectorCnn
+                  : diverlink::perception::kDefaultVoteFrames]()
       -> absl::StatusOr<
           std::unique_ptr<diverlink::perception::GestureRecognizer>> {
     auto recognizer = hands();
@@ -235,7 +263,7 @@ int Gestures() {
 int Markers() {
   auto region = RegionRecognizers();
   if (!region.ok()) return Fail(region.status());
-  auto detector = DetectorRecognizers();
+  auto detector = DetectorRecognizers(/*reread_with_cnn=*/false);
   if (!detector.ok()) return Fail(detector.status());
   diverlink::eval::MarkerEvalOptions options;
   if (absl::Status s = ReadSplitAndFrames(options); !s.ok()) return Fail(s);

@@ -169,10 +169,11 @@ absl::Status ValidateOptions(const ServerOptions& o) {
   if (absl::Status s = perception::HandColourPresets(o.hand_colours).status();
       !s.ok())
     return bad(absl::StrCat("hand_colours: ", s.message()));
-  if (o.gesture_vote_frames < 1 ||
+  if (o.gesture_vote_frames < 0 ||
       o.gesture_vote_frames > perception::GestureVote::kMaxWindowFrames) {
-    return bad(absl::StrCat("gesture_vote_frames: must be 1-",
-                            perception::GestureVote::kMaxWindowFrames));
+    return bad(absl::StrCat(
+        "gesture_vote_frames: must be 0 (each recognizer's own) to ",
+        perception::GestureVote::kMaxWindowFrames));
   }
   if (o.tls_cert_file.empty() != o.tls_key_file.empty())
     return bad("tls: needs both cert_file and key_file");

@@ -52,7 +52,7 @@ struct ServerOptions {
   // A gesture detector description (pipeline B); empty: the built-in
   // models/gesture-detector.
   std::string gesture_detector;
-  int gesture_vote_frames = perception::kDefaultVoteFrames;
+  int gesture_vote_frames = 0;  // 0: each recognizer's own (session.h).
   // TLS for TCP addresses: PEM files; no cert: plaintext. A client CA file
   // asks every client for a certificate it signed (mTLS).
   std::string tls_cert_file;

@@ -17,6 +17,18 @@ namespace {
 constexpr size_t kRecentInstructions = 8;
 constexpr size_t kFrameRateWindow = 32;
 
+// What the hands of a session running `recognizer` come from.
+v1::DetectionSource HandSourceOf(v1::GestureRecognizer recognizer) {
+  switch (recognizer) {
+    case v1::GESTURE_RECOGNIZER_DETECTOR:
+      return v1::DETECTION_SOURCE_DETECTOR;
+    case v1::GESTURE_RECOGNIZER_DETECTOR_CNN:
+      return v1::DETECTION_SOURCE_DETECTOR_CNN;
+    default:
+      return v1::DETECTION_SOURCE_REGION_CNN;
+  }
+}
+
 // The pipelines a session actually runs, with the server's defaults filled in.
 v1::PipelineConfig EffectivePipelines(const v1::PipelineConfig& requested,
                                       const SessionDefaults& defaults) {
@@ -25,11 +37,14 @@ v1::PipelineConfig EffectivePipelines(const v1::PipelineConfig& requested,
     p.set_diver_detector(defaults.diver_model ? v1::DIVER_DETECTOR_CNN
                                               : v1::DIVER_DETECTOR_NONE);
   }
-  // The end-to-end detector reads far more hands than region selection
-  // (docs/gestures.md), so it is the default wherever the server has one.
+  // The detector finds far more hands than region selection, and the CNN
+  // reads them better than the detector does (docs/gestures.md), so the
+  // two together are the default wherever the server has both.
   if (p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_UNSPECIFIED) {
     if (p.marker_mode() == v1::MARKER_MODE_MARKERS_ONLY) {
       p.set_gesture_recognizer(v1::GESTURE_RECOGNIZER_NONE);
+    } else if (defaults.gesture_detector && defaults.gesture_model) {
+      p.set_gesture_recognizer(v1::GESTURE_RECOGNIZER_DETECTOR_CNN);
     } else if (defaults.gesture_detector) {
       p.set_gesture_recognizer(v1::GESTURE_RECOGNIZER_DETECTOR);
     } else if (defaults.gesture_model && defaults.contour_bank) {
@@ -39,7 +54,11 @@ v1::PipelineConfig EffectivePipelines(const v1::PipelineConfig& requested,
     }
   }
   if (p.gesture_vote_frames() == 0) {
-    p.set_gesture_vote_frames(defaults.gesture_vote_frames);
+    p.set_gesture_vote_frames(
+        defaults.gesture_vote_frames != 0 ? defaults.gesture_vote_frames
+        : p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_DETECTOR_CNN
+            ? perception::kDefaultVoteFramesDetectorCnn
+            : perception::kDefaultVoteFrames);
   }
   if (p.marker_mode() == v1::MARKER_MODE_UNSPECIFIED) {
     p.set_marker_mode(v1::MARKER_MODE_GESTURES_ONLY);
@@ -71,20 +90,24 @@ absl::Status CheckPipelines(const v1::PipelineConfig& p,
   }
   const bool region_cnn = defaults.gesture_model && defaults.contour_bank;
   const bool detector = defaults.gesture_detector != nullptr;
-  if ((p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_DETECTOR &&
-       !detector) ||
-      (p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_REGION_CNN &&
-       !region_cnn)) {
-    return absl::UnimplementedError(absl::StrCat(
-        "gesture recognizer ",
-        v1::GestureRecognizer_Name(p.gesture_recognizer()),
-        " is not available in this server",
-        p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_DETECTOR
-            ? " (it has no gesture_detector model)"
-            : "",
-        "; use ", region_cnn ? "GESTURE_RECOGNIZER_REGION_CNN, " : "",
-        detector ? "GESTURE_RECOGNIZER_DETECTOR, " : "",
-        "GESTURE_RECOGNIZER_NONE or send client_token"));
+  const bool detector_cnn = detector && defaults.gesture_model != nullptr;
+  const v1::GestureRecognizer asked = p.gesture_recognizer();
+  const char* missing =
+      asked == v1::GESTURE_RECOGNIZER_REGION_CNN && !region_cnn ? ""
+      : asked == v1::GESTURE_RECOGNIZER_DETECTOR && !detector
+          ? " (it has no gesture_detector model)"
+      : asked == v1::GESTURE_RECOGNIZER_DETECTOR_CNN && !detector_cnn
+          ? (detector ? " (it has no gesture_model)"
+                      : " (it has no gesture_detector model)")
+          : nullptr;
+  if (missing != nullptr) {
+    return absl::UnimplementedError(
+        absl::StrCat("gesture recognizer ", v1::GestureRecognizer_Name(asked),
+                     " is not available in this server", missing, "; use ",
+                     detector_cnn ? "GESTURE_RECOGNIZER_DETECTOR_CNN, " : "",
+                     detector ? "GESTURE_RECOGNIZER_DETECTOR, " : "",
+                     region_cnn ? "GESTURE_RECOGNIZER_REGION_CNN, " : "",
+                     "GESTURE_RECOGNIZER_NONE or send client_token"));
   }
   // The region pipeline's settings on a session that runs another
   // recognizer would be silently unused.
@@ -248,11 +271,15 @@ absl::StatusOr<Pipelines> BuildPipelines(const v1::OpenSession& open,
       recognizer = *std::move(region);
       break;
     }
-    case v1::GESTURE_RECOGNIZER_DETECTOR: {
-      auto end_to_end = perception::DetectorGestureRecognizer::Create(
-          defaults.gesture_detection, defaults.gesture_detector);
-      if (!end_to_end.ok()) return end_to_end.status();
-      recognizer = *std::move(end_to_end);
+    case v1::GESTURE_RECOGNIZER_DETECTOR:
+    case v1::GESTURE_RECOGNIZER_DETECTOR_CNN: {
+      auto detector = perception::DetectorGestureRecognizer::Create(
+          defaults.gesture_detection, defaults.gesture_detector,
+          pipelines.gesture_recognizer() == v1::GESTURE_RECOGNIZER_DETECTOR_CNN
+              ? defaults.gesture_model
+              : nullptr);
+      if (!detector.ok()) return detector.status();
+      recognizer = *std::move(detector);
       break;
     }
     default:
@@ -618,10 +645,7 @@ std::optional<fsm::GesturePair> Session::RecognizeGestures(
       out->set_source(v1::DETECTION_SOURCE_MARKER);
       out->set_marker_id(*h.marker_id);
     } else {
-      out->set_source(pipelines_.gesture_recognizer() ==
-                              v1::GESTURE_RECOGNIZER_DETECTOR
-                          ? v1::DETECTION_SOURCE_DETECTOR
-                          : v1::DETECTION_SOURCE_REGION_CNN);
+      out->set_source(HandSourceOf(pipelines_.gesture_recognizer()));
     }
   }
   if (card_reader_ != nullptr) {

@@ -64,17 +64,21 @@ struct SessionDefaults {
   // analysis (false) reports the detector's boxes as they are.
   bool track_divers = true;
   // The region-selection gesture pipeline: its CNN and contour bank (null:
-  // the server offers no gesture recognition) and the default settings
-  // (hand colours from the server's hand_colours).
+  // the server offers no region pipeline) and the default settings (hand
+  // colours from the server's hand_colours). The CNN also re-reads the
+  // detector's hands in GESTURE_RECOGNIZER_DETECTOR_CNN.
   std::shared_ptr<const perception::LoadedDetectorModel> gesture_model;
   std::shared_ptr<const perception::ContourBank> contour_bank;
   perception::RegionGestureOptions gestures;
   // The end-to-end gesture detector (pipeline B; null: sessions asking for
-  // GESTURE_RECOGNIZER_DETECTOR are refused with UNIMPLEMENTED).
+  // GESTURE_RECOGNIZER_DETECTOR or _DETECTOR_CNN are refused with
+  // UNIMPLEMENTED).
   std::shared_ptr<const perception::LoadedDetectorModel> gesture_detector;
   perception::DetectorGestureOptions gesture_detection;
-  // The gesture vote of sessions that set none (gesture_vote.h).
-  int gesture_vote_frames = perception::kDefaultVoteFrames;
+  // The gesture vote of sessions that set none (gesture_vote.h); 0: each
+  // recognizer's own, kDefaultVoteFramesDetectorCnn for
+  // GESTURE_RECOGNIZER_DETECTOR_CNN and kDefaultVoteFrames for the others.
+  int gesture_vote_frames = 0;
   // The card deck of marker modes (null: they are refused with
   // UNIMPLEMENTED).
   std::shared_ptr<const perception::MarkerCardDeck> marker_deck;

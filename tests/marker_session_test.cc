@@ -98,7 +98,7 @@ TEST_P(MarkerSessionTest, TheSixInstructionsDecodeFromCards) {
   EXPECT_EQ(pipelines.gesture_recognizer(),
             GetParam() == v1::MARKER_MODE_MARKERS_ONLY
                 ? v1::GESTURE_RECOGNIZER_NONE
-                : v1::GESTURE_RECOGNIZER_DETECTOR);
+                : v1::GESTURE_RECOGNIZER_DETECTOR_CNN);
 
   // The scripted diver's tokens (wrong gestures in transitions included),
   // shown as cards instead of sent as client tokens.

@@ -120,10 +120,11 @@ TEST(OptionsTest, BadValuesAreNamedWithTheFile) {
                         "\"skin-martian\""));
   EXPECT_EQ(options.hand_colours, ServerOptions().hand_colours);
 
-  s = ApplyConfigFile(ConfigFile("gesture_vote_frames: 0\n"), options);
+  s = ApplyConfigFile(ConfigFile("gesture_vote_frames: 31\n"), options);
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(s.message()),
-              HasSubstr("setting gesture_vote_frames: must be 1-30"));
+              HasSubstr("setting gesture_vote_frames: must be 0 (each "
+                        "recognizer's own) to 30"));
   EXPECT_EQ(options.gesture_vote_frames, ServerOptions().gesture_vote_frames);
 
   EXPECT_EQ(ApplyConfigFile("/nonexistent.textproto", options).code(),

@@ -7,6 +7,7 @@
 
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -560,7 +561,7 @@ TEST_F(ServerTest, OpenErrorsAreClear) {
                      absl::StatusCode::kInvalidArgument,
                      "pipelines.gestures: settings of "
                      "GESTURE_RECOGNIZER_REGION_CNN, but the session runs "
-                     "GESTURE_RECOGNIZER_DETECTOR"});
+                     "GESTURE_RECOGNIZER_DETECTOR_CNN"});
   }
   {
     v1::OpenSession o;
@@ -1106,9 +1107,9 @@ TEST_F(ServerTest, DefaultSessionReportsTheSignersHandsAndDecodesTheirToken) {
   auto stream = SessionStream::Open(*stub_, open, absl::Seconds(120));
   ASSERT_TRUE(stream.ok()) << stream.status();
   EXPECT_EQ((*stream)->opened().session().pipelines().gesture_recognizer(),
-            v1::GESTURE_RECOGNIZER_DETECTOR);
+            v1::GESTURE_RECOGNIZER_DETECTOR_CNN);
   EXPECT_EQ((*stream)->opened().session().pipelines().gesture_vote_frames(),
-            static_cast<uint32_t>(perception::kDefaultVoteFrames));
+            static_cast<uint32_t>(perception::kDefaultVoteFramesDetectorCnn));
   int labelled_hands = 0, found_on_them = 0, accepted = 0;
   for (int f = 0; f < simulation->frames(); ++f) {
     sim::FrameTruth truth;
@@ -1120,7 +1121,7 @@ TEST_F(ServerTest, DefaultSessionReportsTheSignersHandsAndDecodesTheirToken) {
     const v1::HandDetection* left = nullptr;
     const v1::HandDetection* right = nullptr;
     for (const v1::HandDetection& h : r->hands()) {
-      EXPECT_EQ(h.source(), v1::DETECTION_SOURCE_DETECTOR);
+      EXPECT_EQ(h.source(), v1::DETECTION_SOURCE_DETECTOR_CNN);
       EXPECT_NE(h.gesture(), v1::GESTURE_UNSPECIFIED);
       (h.side() == v1::HAND_SIDE_LEFT ? left : right) = &h;
     }
@@ -1656,6 +1657,9 @@ TEST(GestureDetectorTest, DetectorSessionReportsHandsOfTheDetector) {
   ASSERT_TRUE(stream.ok()) << stream.status();
   EXPECT_EQ((*stream)->opened().session().pipelines().gesture_recognizer(),
             v1::GESTURE_RECOGNIZER_DETECTOR);
+  // The detector alone reads better with a vote (gesture_vote.h).
+  EXPECT_EQ((*stream)->opened().session().pipelines().gesture_vote_frames(),
+            static_cast<uint32_t>(perception::kDefaultVoteFrames));
 
   // A sim frame of a signing diver: the untrained example finds whatever
   // it finds, without error.
@@ -1686,14 +1690,40 @@ TEST(GestureDetectorTest, DetectorSessionReportsHandsOfTheDetector) {
     }
     EXPECT_TRUE(r->has_observed_token());
   }
-  // The setting's detector is also the default recognizer; the region
-  // pipeline is there for a session that asks.
+  // By default the setting's detector finds the hands and the gesture CNN
+  // reads them: the same boxes, no more confident than the detector's (each
+  // on its session's first frame, so that no earlier frame votes).
+  auto first_frame = [&](const v1::OpenSession& asking) {
+    auto session = SessionStream::Open(*stub, asking, absl::Seconds(30));
+    EXPECT_TRUE(session.ok()) << session.status();
+    auto result = (*session)->Send(JpegFrame(frame, 0));
+    EXPECT_TRUE(result.ok()) << result.status();
+    EXPECT_EQ(result->status().code(), 0) << result->status().message();
+    return std::make_pair((*session)->opened().session().pipelines(),
+                          *std::move(result));
+  };
   v1::OpenSession plain;
   plain.set_session_id("default-pipeline");
-  auto by_default = SessionStream::Open(*stub, plain, absl::Seconds(30));
-  ASSERT_TRUE(by_default.ok()) << by_default.status();
-  EXPECT_EQ((*by_default)->opened().session().pipelines().gesture_recognizer(),
-            v1::GESTURE_RECOGNIZER_DETECTOR);
+  const auto [by_default, reread] = first_frame(plain);
+  EXPECT_EQ(by_default.gesture_recognizer(),
+            v1::GESTURE_RECOGNIZER_DETECTOR_CNN);
+  EXPECT_EQ(by_default.gesture_vote_frames(),
+            static_cast<uint32_t>(perception::kDefaultVoteFramesDetectorCnn));
+  open.set_session_id("pipeline-b-first-frame");
+  const v1::FrameResult detected_only = first_frame(open).second;
+  ASSERT_EQ(reread.hands_size(), 2);
+  ASSERT_EQ(detected_only.hands_size(), 2);
+  for (const v1::HandDetection& h : reread.hands()) {
+    const auto detected = std::find_if(
+        detected_only.hands().begin(), detected_only.hands().end(),
+        [&](const v1::HandDetection& d) { return d.side() == h.side(); });
+    ASSERT_NE(detected, detected_only.hands().end());
+    EXPECT_EQ(h.source(), v1::DETECTION_SOURCE_DETECTOR_CNN);
+    EXPECT_FLOAT_EQ(h.box().x_min(), detected->box().x_min());
+    EXPECT_FLOAT_EQ(h.box().y_max(), detected->box().y_max());
+    EXPECT_LE(h.confidence(), detected->confidence());
+  }
+  // The region pipeline is there for a session that asks.
   v1::OpenSession asking_for_a = plain;
   asking_for_a.set_session_id("pipeline-a");
   asking_for_a.mutable_pipelines()->set_gesture_recognizer(
@@ -1703,7 +1733,6 @@ TEST(GestureDetectorTest, DetectorSessionReportsHandsOfTheDetector) {
   EXPECT_EQ((*region)->opened().session().pipelines().gesture_recognizer(),
             v1::GESTURE_RECOGNIZER_REGION_CNN);
   stream->reset();
-  by_default->reset();
   region->reset();
   EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
 }
