@@ -231,9 +231,8 @@ int Gestures() {
       [hands = *std::move(hands),
        vote = absl::GetFlag(FLAGS_vote_frames) != 0
                   ? absl::GetFlag(FLAGS_vote_frames)
-              : pipeline == "detector-cnn"
-                  ? diverlink::perception::kDefaultVoteFramesDetectorCnn
-                  : diverlink::perception::kDefaultVoteFrames]()
+                  : diverlink::perception::DefaultVoteFrames(pipeline ==
+                                                             "detector-cnn")]()
       -> absl::StatusOr<
           std::unique_ptr<diverlink::perception::GestureRecognizer>> {
     auto recognizer = hands();

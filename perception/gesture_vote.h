@@ -35,6 +35,12 @@ namespace diverlink::perception {
 // readings of the detector's hands do not (the vote only lags them).
 inline constexpr int kDefaultVoteFrames = 5;
 inline constexpr int kDefaultVoteFramesDetectorCnn = 1;
+// The one of the two for a recognizer, by whether the CNN reads the
+// detector's hands.
+constexpr int DefaultVoteFrames(bool cnn_reads_detected_hands) {
+  return cnn_reads_detected_hands ? kDefaultVoteFramesDetectorCnn
+                                  : kDefaultVoteFrames;
+}
 
 class GestureVote : public GestureRecognizer {
  public:

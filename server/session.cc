@@ -54,11 +54,11 @@ v1::PipelineConfig EffectivePipelines(const v1::PipelineConfig& requested,
     }
   }
   if (p.gesture_vote_frames() == 0) {
-    p.set_gesture_vote_frames(
-        defaults.gesture_vote_frames != 0 ? defaults.gesture_vote_frames
-        : p.gesture_recognizer() == v1::GESTURE_RECOGNIZER_DETECTOR_CNN
-            ? perception::kDefaultVoteFramesDetectorCnn
-            : perception::kDefaultVoteFrames);
+    p.set_gesture_vote_frames(defaults.gesture_vote_frames != 0
+                                  ? defaults.gesture_vote_frames
+                                  : perception::DefaultVoteFrames(
+                                        p.gesture_recognizer() ==
+                                        v1::GESTURE_RECOGNIZER_DETECTOR_CNN));
   }
   if (p.marker_mode() == v1::MARKER_MODE_UNSPECIFIED) {
     p.set_marker_mode(v1::MARKER_MODE_GESTURES_ONLY);

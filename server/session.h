@@ -76,8 +76,7 @@ struct SessionDefaults {
   std::shared_ptr<const perception::LoadedDetectorModel> gesture_detector;
   perception::DetectorGestureOptions gesture_detection;
   // The gesture vote of sessions that set none (gesture_vote.h); 0: each
-  // recognizer's own, kDefaultVoteFramesDetectorCnn for
-  // GESTURE_RECOGNIZER_DETECTOR_CNN and kDefaultVoteFrames for the others.
+  // recognizer's own (perception::DefaultVoteFrames).
   int gesture_vote_frames = 0;
   // The card deck of marker modes (null: they are refused with
   // UNIMPLEMENTED).
