@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Labelled images for detector training, from three annotation formats.
+"""Labelled images for detector training, from four annotation formats.
 
 Every reader returns a list of Sample: an image path and its boxes in image
 pixels (x_min, y_min, x_max, y_max, exclusive ends) with a class name. The
@@ -8,6 +8,9 @@ formats:
 - the sim's data sets (`diverlink-synth dataset`): one folder per episode
   with NNNNNN.jpg and truth.jsonl (docs/sim.md); divers and robots
   (read_sim), or the signers' hands named by their gesture (read_sim_hands);
+- the hands a served pipeline found in the sim's episodes
+  (`diverlink-batch`'s results), named by the truth hands they overlap
+  (read_served_hands);
 - YOLO txt (e.g. the public VDD-C diver set): images/NAME.jpg with
   labels/NAME.txt, one "class cx cy w h" line per box in [0, 1] of the
   image, and a names file (one class name per line, index = class);
@@ -98,9 +101,7 @@ def read_sim_hands(root: str, min_visible_pixels: int = MIN_HAND_PIXELS,
     the frames, a random one of the ten shapes per hand (three times the
     in-plane roll) and labels the hand with it; in the other half the arms
     drop and no hand is listed. So a listed hand's label is always the
-    shape drawn, and these hands are the only `four`s and most `one`s and
-    `right`s of the data sets (no instruction of sim/dataset.cc holds them
-    long). `transitions=False` skips them (the held tokens only)."""
+    shape drawn. `transitions=False` skips them (the held tokens only)."""
     def boxes_of(truth):
         in_transition = {d["id"] for d in truth.get("divers", []) if d.get("transition")}
         boxes = []
@@ -113,6 +114,60 @@ def read_sim_hands(root: str, min_visible_pixels: int = MIN_HAND_PIXELS,
                 boxes.append(Box(str(hand["gesture"]), *map(float, hand["box"])))
         return boxes
     return _read_sim_frames(root, boxes_of)
+
+
+# A served hand box takes the label of the truth hand it overlaps by at least
+# this IoU; any other box (a duplicate, a fin, a hand cut to its fingers) is
+# not a training crop.
+SERVED_MIN_IOU = 0.5
+
+
+def read_served_hands(results_jsonl: str, min_iou: float = SERVED_MIN_IOU,
+                      min_visible_pixels: int = MIN_HAND_PIXELS) -> List[Sample]:
+    """The hands a served pipeline found in sim episodes: `diverlink-batch`'s
+    results file over episode folders (`dir:EPISODE` recordings, frame N =
+    the episode's Nth image). Each found box is named by the gesture of the
+    truth hand (truth.jsonl, at least `min_visible_pixels`) it overlaps by
+    the largest IoU, when that is at least `min_iou`; other boxes are
+    skipped. So a reader trained on them learns the boxes it will be given,
+    cut and shifted as the detector cuts them, with the truth's labels.
+    Errors name the results file's line."""
+    truths = {}  # Episode folder -> its truth.jsonl lines.
+    samples = []
+    with open(results_jsonl) as f:
+        for line_no, line in enumerate(f, 1):
+            try:
+                row = json.loads(line)
+                kind, _, episode = row["recording"].partition(":")
+                if kind != "dir":
+                    raise ValueError(f"recording {row['recording']!r} is not a dir: episode")
+                if episode not in truths:
+                    with open(os.path.join(episode, "truth.jsonl")) as t:
+                        truths[episode] = [json.loads(l) for l in t]
+                truth = truths[episode][int(row["frame"])]
+                labels = [(h["gesture"], h["box"]) for h in truth.get("hands", [])
+                          if h["visible_pixels"] >= min_visible_pixels and h.get("box")]
+                boxes = []
+                for hand in row["result"].get("hands", []):
+                    b = hand["box"]  # Proto JSON leaves out a zero edge.
+                    found = tuple(float(b.get(k, 0)) for k in ("x_min", "y_min", "x_max", "y_max"))
+                    best = max(labels, key=lambda lb: _iou(found, lb[1]), default=None)
+                    if best is not None and _iou(found, best[1]) >= min_iou:
+                        boxes.append(Box(str(best[0]), *found))
+            except (KeyError, IndexError, TypeError, ValueError, OSError) as e:
+                raise LabelError(f"{results_jsonl}:{line_no}: {e!r}") from e
+            samples.append(Sample(os.path.join(episode, truth["image"]), 0, 0, boxes))
+    _fill_sizes(samples)
+    return samples
+
+
+def _iou(a, b) -> float:
+    """IoU of two (x_min, y_min, x_max, y_max) boxes."""
+    w = min(a[2], b[2]) - max(a[0], b[0])
+    h = min(a[3], b[3]) - max(a[1], b[1])
+    inter = max(w, 0.0) * max(h, 0.0)
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
 
 
 def read_yolo(images_dir: str, labels_dir: str, names_file: str) -> List[Sample]:
@@ -184,7 +239,8 @@ def read_coco(instances_json: str, images_dir: str) -> List[Sample]:
 def read_sources(specs: Sequence[str], read_sim_source=read_sim) -> List[Sample]:
     """The samples of every data source named on a training command line:
     sim:DIR (read with `read_sim_source`: read_sim for divers and robots,
-    read_sim_hands for hands), yolo:IMAGES,LABELS,NAMES or
+    read_sim_hands for hands), served:RESULTS.jsonl (read_served_hands:
+    hands, for the gesture CNN), yolo:IMAGES,LABELS,NAMES or
     coco:INSTANCES.json,IMAGES. ValueError for a malformed source."""
     samples = []
     for spec in specs:
@@ -192,12 +248,14 @@ def read_sources(specs: Sequence[str], read_sim_source=read_sim) -> List[Sample]
         parts = arg.split(",")
         if kind == "sim" and len(parts) == 1:
             samples += read_sim_source(parts[0])
+        elif kind == "served" and len(parts) == 1:
+            samples += read_served_hands(parts[0])
         elif kind == "yolo" and len(parts) == 3:
             samples += read_yolo(*parts)
         elif kind == "coco" and len(parts) == 2:
             samples += read_coco(*parts)
         else:
-            raise ValueError(f"bad data source {spec!r}: want sim:DIR, "
+            raise ValueError(f"bad data source {spec!r}: want sim:DIR, served:RESULTS.jsonl, "
                              "yolo:IMAGES,LABELS,NAMES or coco:INSTANCES,IMAGES")
     return samples
 

@@ -11,7 +11,9 @@ Run with Debian's interpreter (python3-torch, -onnx, -numpy, -opencv):
 
 Data sources (repeatable): sim:DIR (`diverlink-synth dataset --kind=signer`
 folders: each signer's hands, datasets.read_sim_hands),
-yolo:IMAGES,LABELS,NAMES and coco:INSTANCES.json,IMAGES (a lab's own hand
+served:RESULTS.jsonl (`diverlink-batch`'s results over such folders: the
+boxes the gesture detector gives the CNN to read, named by the truth hands
+they overlap, datasets.read_served_hands), yolo:IMAGES,LABELS,NAMES and coco:INSTANCES.json,IMAGES (a lab's own hand
 boxes; class names are gestures.md's, e.g. "zero" ... "ok"; boxes of other
 classes are ignored). The sim's test seeds are read only by --test, once,
 after the model is chosen; nothing is chosen on them.
@@ -261,6 +263,8 @@ def main():
     ap.add_argument("--max_minutes", type=float, default=0,
                     help="a wall-clock budget: the learning rate follows it (warm-up, cosine "
                          "decay to 0) instead of the step count, and training stops when it is spent")
+    ap.add_argument("--init", default="",
+                    help="start from this state dict (weights.pt of an earlier run) to fine-tune")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", required=True)
@@ -271,6 +275,8 @@ def main():
     cv2.setNumThreads(args.threads)
     rng = np.random.default_rng(args.seed)
     model = models.GestureNet(len(GESTURES))
+    if args.init:
+        model.load_state_dict(torch.load(args.init, map_location="cpu"))
 
     t_start = time.time()
     train_items, val_items = hands(load_samples(args.train)), hands(load_samples(args.val))

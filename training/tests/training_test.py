@@ -170,6 +170,63 @@ class SimHandsReaderTest(unittest.TestCase):
             datasets.read_sim_hands(self.dir.name)
 
 
+class ServedHandsReaderTest(unittest.TestCase):
+    """diverlink-batch's results over sim episodes: each found box is named
+    by the truth hand it overlaps; boxes on nothing are dropped."""
+
+    def setUp(self):
+        self.dir = tempfile.TemporaryDirectory()
+        self.episode = os.path.join(self.dir.name, "signer-1")
+        os.makedirs(self.episode)
+        for i in range(2):
+            write_image(os.path.join(self.episode, f"{i:06d}.jpg"))
+        write_truth(os.path.join(self.episode, "truth.jsonl"), [
+            (False, [("left", "ok", [40, 10, 52, 24], 150), ("right", "five", [12, 10, 24, 24], 150)]),
+            (False, [("left", "pic", [40, 10, 52, 24], 40)]),  # Too few pixels to label.
+        ])
+        self.results = os.path.join(self.dir.name, "results.jsonl")
+
+    def tearDown(self):
+        self.dir.cleanup()
+
+    def write_results(self, rows):
+        """rows: (frame, [found boxes as (x_min, y_min, x_max, y_max)])."""
+        with open(self.results, "w") as f:
+            for frame, boxes in rows:
+                # As proto JSON writes them: a zero edge is left out.
+                hands = [{"gesture": "GESTURE_ZERO",
+                          "box": {k: v for k, v in zip(("x_min", "y_min", "x_max", "y_max"), b) if v}}
+                         for b in boxes]
+                f.write(json.dumps({"recording": f"dir:{self.episode}", "frame": frame,
+                                    "result": {"hands": hands} if hands else {}}) + "\n")
+
+    def test_boxes_take_the_overlapped_truth_label(self):
+        # The ok box cut to its lower part (IoU 0.57), the five shifted off
+        # it (IoU 0.33), a box on nothing; then a hand too small to label;
+        # then the five reaching the frame's top (y_min 0, left out).
+        self.write_results([(0, [(40, 16, 52, 24), (18, 10, 30, 24), (0, 40, 8, 48)]),
+                            (1, [(40, 10, 52, 24)]), (0, [(12, 0, 24, 24)])])
+        samples = datasets.read_served_hands(self.results)
+        self.assertEqual([s.image for s in samples],
+                         [os.path.join(self.episode, f"{i:06d}.jpg") for i in (0, 1, 0)])
+        self.assertEqual(samples[0].boxes, [datasets.Box("ok", 40, 16, 52, 24)])
+        self.assertEqual(samples[1].boxes, [])
+        self.assertEqual(samples[2].boxes, [datasets.Box("five", 12, 0, 24, 24)])
+        self.assertEqual((samples[0].width, samples[0].height), (64, 48))
+        self.assertEqual(len(datasets.read_sources([f"served:{self.results}"])), 3)
+
+    def test_a_frame_past_the_truth_names_the_line(self):
+        self.write_results([(0, []), (5, [(40, 10, 52, 24)])])
+        with self.assertRaisesRegex(datasets.LabelError, r"results\.jsonl:2: IndexError"):
+            datasets.read_served_hands(self.results)
+
+    def test_a_video_recording_is_refused(self):
+        with open(self.results, "w") as f:
+            f.write(json.dumps({"recording": "file:dive.mp4", "frame": 0, "result": {}}) + "\n")
+        with self.assertRaisesRegex(datasets.LabelError, r"results\.jsonl:1: .*not a dir: episode"):
+            datasets.read_served_hands(self.results)
+
+
 class HandLabelReadersTest(unittest.TestCase):
     """A lab's own hand boxes, YOLO and COCO, with gestures.md's class names;
     other classes (a "diver" box) are not gesture crops."""
