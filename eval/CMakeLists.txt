@@ -23,4 +23,8 @@ if(DIVERLINK_BUILD_TESTS)
   target_link_libraries(marker_eval_test PRIVATE diverlink_eval GTest::gtest_main
                         diverlink_warnings)
   gtest_discover_tests(marker_eval_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+  add_executable(gesture_eval_test gesture_eval_test.cc)
+  target_link_libraries(gesture_eval_test PRIVATE diverlink_eval GTest::gtest_main
+                        diverlink_warnings)
+  gtest_discover_tests(gesture_eval_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 60)
 endif()

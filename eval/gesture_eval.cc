@@ -32,9 +32,6 @@ using fsm::Gesture;
 using fsm::kGestureCount;
 
 constexpr int kJpegQuality = 95;  // As diverlink-synth writes data sets.
-// Instruction videos start here in every split, away from the data set's
-// signer episodes.
-constexpr uint64_t kInstructionFirstEpisode = 60'000;
 // Hands with fewer visible pixels are not counted (a few fingertips behind
 // the other hand carry no gesture).
 constexpr int kMinVisiblePixels = 50;
@@ -192,6 +189,87 @@ absl::StatusOr<std::shared_ptr<const fsm::Grammar>> DefaultGrammar() {
   return fsm::LoadBuiltinGrammar("default");
 }
 
+// How one set of instruction videos decoded.
+struct VideoSetResult {
+  int correct = 0;         // Videos that emitted exactly their instruction.
+  int gestures = 0;        // Tokens signed.
+  int gestures_right = 0;  // Tokens seen in some frame of their hold.
+  std::vector<std::string> failures;  // "expected" -> emitted, per miss.
+};
+
+// Signs every EvalInstructions() once, video i with the signer of episode
+// first_episode + i, through a fresh recognizer and decoder each.
+absl::StatusOr<VideoSetResult> RunVideoSet(
+    const GestureEvalOptions& options, uint64_t first_episode,
+    const std::shared_ptr<const fsm::Grammar>& grammar,
+    const RecognizerFactory& make, std::vector<double>& ms) {
+  VideoSetResult result;
+  for (size_t i = 0; i < EvalInstructions().size(); ++i) {
+    const std::string& instruction = EvalInstructions()[i];
+    auto words = sim::InstructionTokens(instruction);
+    if (!words.ok()) return words.status();
+    auto scenario =
+        sim::EpisodeScenario(sim::EpisodeKind::kSigner, options.split,
+                             first_episode + i, 1, 640, 480);
+    if (!scenario.ok()) return scenario.status();
+    sim::Signer& signer = *scenario->mutable_signer(0);
+    signer.set_instruction(instruction);
+    signer.set_hold_frames(options.hold_frames + kVideoHoldMargin);
+    const int per_token = signer.hold_frames() + signer.transition_frames();
+    scenario->set_frames(signer.lead_in_frames() +
+                         static_cast<int>(words->size()) * per_token + 10);
+    std::vector<std::optional<fsm::GesturePair>> seen, labelled;
+    absl::Status s = ForEachFrame(*scenario, make, ms, [&](const SeenFrame& f) {
+      seen.push_back(perception::TokenOf(f.hands));
+      const auto& divers = f.truth.divers;
+      std::optional<fsm::GesturePair> label;
+      if (!divers.empty() && divers[0].left_gesture &&
+          divers[0].right_gesture && !divers[0].transition) {
+        label =
+            fsm::GesturePair{*divers[0].left_gesture, *divers[0].right_gesture};
+      }
+      labelled.push_back(label);
+    });
+    if (!s.ok()) return s;
+    const absl::Duration interval = FrameInterval(*scenario);
+    fsm::DecoderOptions decoder_options;
+    decoder_options.hold_frames = options.hold_frames;
+    fsm::Decoder oracle(grammar, decoder_options);
+    const std::vector<std::string> expected =
+        Decode(oracle, labelled, interval);
+    if (expected.size() != 1) {
+      return absl::InternalError(absl::StrCat(
+          "gestures: the labelled tokens of \"", instruction, "\" decode to ",
+          expected.size(), " instructions; the video or list is wrong"));
+    }
+    fsm::Decoder decoder(grammar, decoder_options);
+    const std::vector<std::string> emitted = Decode(decoder, seen, interval);
+    // A gesture (token) counts as recognised when some frame of its hold
+    // saw it.
+    auto simulation = sim::Simulation::Create(*scenario);
+    if (!simulation.ok()) return simulation.status();
+    for (const sim::ScriptedToken& t : simulation->scripts()[0]) {
+      ++result.gestures;
+      for (int f = t.first_frame;
+           f <= t.last_frame && f < static_cast<int>(seen.size()); ++f) {
+        if (seen[f] && seen[f]->left == t.pair.left &&
+            seen[f]->right == t.pair.right) {
+          ++result.gestures_right;
+          break;
+        }
+      }
+    }
+    if (emitted == expected) {
+      ++result.correct;
+    } else {
+      result.failures.push_back(absl::StrCat(
+          "  \"", expected[0], "\" -> ",
+          emitted.empty() ? "nothing" : absl::StrJoin(emitted, " | ")));
+    }
+  }
+  return result;
+}
+
 }  // namespace
 
 const std::vector<std::string>& EvalInstructions() {
@@ -225,6 +303,11 @@ absl::Status RunGestureEval(const GestureEvalOptions& options,
       options.hold_frames <= 0) {
     return absl::InvalidArgumentError(
         "gestures: --episodes, --frames and --hold_frames must be positive");
+  }
+  if (options.video_sets < 1 || options.video_sets > kMaxVideoSets) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("gestures: --video_sets must be 1-", kMaxVideoSets,
+                     ", not ", options.video_sets));
   }
   auto grammar = DefaultGrammar();
   if (!grammar.ok()) return grammar.status();
@@ -305,81 +388,31 @@ absl::Status RunGestureEval(const GestureEvalOptions& options,
   std::fprintf(out, "\n");
 
   // Instruction videos.
-  int correct = 0, gestures = 0, gestures_right = 0;
-  std::vector<std::string> failures;
-  for (size_t i = 0; i < EvalInstructions().size(); ++i) {
-    const std::string& instruction = EvalInstructions()[i];
-    auto words = sim::InstructionTokens(instruction);
-    if (!words.ok()) return words.status();
-    auto scenario =
-        sim::EpisodeScenario(sim::EpisodeKind::kSigner, options.split,
-                             kInstructionFirstEpisode + i, 1, 640, 480);
-    if (!scenario.ok()) return scenario.status();
-    sim::Signer& signer = *scenario->mutable_signer(0);
-    signer.set_instruction(instruction);
-    signer.set_hold_frames(options.hold_frames + kVideoHoldMargin);
-    const int per_token = signer.hold_frames() + signer.transition_frames();
-    scenario->set_frames(signer.lead_in_frames() +
-                         static_cast<int>(words->size()) * per_token + 10);
-    std::vector<std::optional<fsm::GesturePair>> seen, labelled;
-    absl::Status s = ForEachFrame(*scenario, make, ms, [&](const SeenFrame& f) {
-      seen.push_back(perception::TokenOf(f.hands));
-      const auto& divers = f.truth.divers;
-      std::optional<fsm::GesturePair> label;
-      if (!divers.empty() && divers[0].left_gesture &&
-          divers[0].right_gesture && !divers[0].transition) {
-        label =
-            fsm::GesturePair{*divers[0].left_gesture, *divers[0].right_gesture};
-      }
-      labelled.push_back(label);
-    });
-    if (!s.ok()) return s;
-    const absl::Duration interval = FrameInterval(*scenario);
-    fsm::DecoderOptions decoder_options;
-    decoder_options.hold_frames = options.hold_frames;
-    fsm::Decoder oracle(*grammar, decoder_options);
-    const std::vector<std::string> expected =
-        Decode(oracle, labelled, interval);
-    if (expected.size() != 1) {
-      return absl::InternalError(absl::StrCat(
-          "gestures: the labelled tokens of \"", instruction, "\" decode to ",
-          expected.size(), " instructions; the video or list is wrong"));
+  int correct = 0, videos = 0;
+  for (int set = 0; set < options.video_sets; ++set) {
+    const uint64_t first_episode =
+        kInstructionFirstEpisode + set * kInstructionSetStride;
+    auto result = RunVideoSet(options, first_episode, *grammar, make, ms);
+    if (!result.ok()) return result.status();
+    std::fprintf(
+        out,
+        "Instruction videos (%zu, seeds %llu + %llu.., each token "
+        "held %d + %d frames, decoder hold %d): %d / %zu "
+        "instructions (%d / %d gestures seen in their hold).\n",
+        EvalInstructions().size(), static_cast<unsigned long long>(seeds.first),
+        static_cast<unsigned long long>(first_episode), options.hold_frames,
+        kVideoHoldMargin, options.hold_frames, result->correct,
+        EvalInstructions().size(), result->gestures_right, result->gestures);
+    for (const std::string& f : result->failures) {
+      std::fprintf(out, "%s\n", f.c_str());
     }
-    fsm::Decoder decoder(*grammar, decoder_options);
-    const std::vector<std::string> emitted = Decode(decoder, seen, interval);
-    // A gesture (token) counts as recognised when some frame of its hold
-    // saw it.
-    auto simulation = sim::Simulation::Create(*scenario);
-    if (!simulation.ok()) return simulation.status();
-    for (const sim::ScriptedToken& t : simulation->scripts()[0]) {
-      ++gestures;
-      for (int f = t.first_frame;
-           f <= t.last_frame && f < static_cast<int>(seen.size()); ++f) {
-        if (seen[f] && seen[f]->left == t.pair.left &&
-            seen[f]->right == t.pair.right) {
-          ++gestures_right;
-          break;
-        }
-      }
-    }
-    if (emitted == expected) {
-      ++correct;
-    } else {
-      failures.push_back(absl::StrCat(
-          "  \"", expected[0], "\" -> ",
-          emitted.empty() ? "nothing" : absl::StrJoin(emitted, " | ")));
-    }
+    correct += result->correct;
+    videos += static_cast<int>(EvalInstructions().size());
   }
-  std::fprintf(out,
-               "Instruction videos (%zu, seeds %llu + %llu.., each token held "
-               "%d + %d frames, decoder hold %d): %d / %zu instructions (%d / "
-               "%d gestures seen in their hold).\n",
-               EvalInstructions().size(),
-               static_cast<unsigned long long>(seeds.first),
-               static_cast<unsigned long long>(kInstructionFirstEpisode),
-               options.hold_frames, kVideoHoldMargin, options.hold_frames,
-               correct, EvalInstructions().size(), gestures_right, gestures);
-  for (const std::string& f : failures) std::fprintf(out, "%s\n", f.c_str());
+  if (options.video_sets > 1) {
+    std::fprintf(out, "All %d sets: %d / %d instruction videos (%.1f %%).\n",
+                 options.video_sets, correct, videos, Pct(correct, videos));
+  }
   const double median = Median(ms);
   std::fprintf(out,
                "\nPaper (real footage): small CNN 24/30 (78 %%) at 17-18 FPS, "

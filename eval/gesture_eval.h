@@ -39,7 +39,17 @@ struct GestureEvalOptions {
   int episodes = 40;     // Signer episodes for the per-hand accuracy.
   int frames = 60;       // Frames per episode.
   int hold_frames = 10;  // The decoder's hold (the paper's N) for the videos.
+  // Sets of instruction videos: each set signs every EvalInstructions()
+  // once, set k with the signers (diver, water, camera) of episodes
+  // kInstructionFirstEpisode + k x kInstructionSetStride + i.
+  int video_sets = 1;
 };
+
+// Instruction videos start at this episode of the split, away from the data
+// set's signer episodes; each further set of videos 1000 episodes on.
+inline constexpr uint64_t kInstructionFirstEpisode = 60'000;
+inline constexpr uint64_t kInstructionSetStride = 1'000;
+inline constexpr int kMaxVideoSets = 10;
 
 // The instructions of the synthetic instruction videos, in the sim's words
 // (sim::InstructionTokens): the six of gestures.md and more, across the

@@ -11,7 +11,7 @@
 //   diverlink-eval diver [--model=...] --real=../shared/data/real/pool-diver
 //   diverlink-eval gestures --split=val|test [--episodes=40] [--frames=60]
 //                  [--pipeline=detector-cnn|detector|region]
-//                  [--hold_frames=10] [--vote_frames=N]
+//                  [--hold_frames=10] [--vote_frames=N] [--video_sets=1]
 //                  region, detector-cnn: [--gesture_model=FILE]
 //                  region:   [--hand_colours=...]
 //                  detector, detector-cnn: [--gesture_detector=FILE]
@@ -81,6 +81,9 @@ ABSL_FLAG(int, episodes_per_cell, 4,
           "markers: episodes per (water preset, distance) cell.");
 ABSL_FLAG(int, hold_frames, 10,
           "gestures: the decoder's hold for the instruction videos.");
+ABSL_FLAG(int, video_sets, 1,
+          "gestures: sets of instruction videos, each with other signers "
+          "(1-10): more sets, a steadier figure.");
 ABSL_FLAG(int, vote_frames, 0,
           "gestures: each hand's gesture is voted over its side's last this "
           "many frames (perception/gesture_vote.h; 1: each frame alone); 0: "
@@ -254,6 +257,7 @@ int Gestures() {
   if (absl::Status s = ReadSplitAndFrames(options); !s.ok()) return Fail(s);
   options.episodes = absl::GetFlag(FLAGS_episodes);
   options.hold_frames = absl::GetFlag(FLAGS_hold_frames);
+  options.video_sets = absl::GetFlag(FLAGS_video_sets);
   const absl::Status s = diverlink::eval::RunGestureEval(options, make, stdout);
   return s.ok() ? 0 : Fail(s);
 }
