@@ -1693,24 +1693,32 @@ TEST(GestureDetectorTest, DetectorSessionReportsHandsOfTheDetector) {
   // By default the setting's detector finds the hands and the gesture CNN
   // reads them: the same boxes, no more confident than the detector's (each
   // on its session's first frame, so that no earlier frame votes).
-  auto first_frame = [&](const v1::OpenSession& asking) {
+  // A session that fails to open or to answer is an error, not a crash.
+  auto first_frame = [&](const v1::OpenSession& asking)
+      -> absl::StatusOr<std::pair<v1::PipelineConfig, v1::FrameResult>> {
     auto session = SessionStream::Open(*stub, asking, absl::Seconds(30));
-    EXPECT_TRUE(session.ok()) << session.status();
+    if (!session.ok()) return session.status();
     auto result = (*session)->Send(JpegFrame(frame, 0));
-    EXPECT_TRUE(result.ok()) << result.status();
-    EXPECT_EQ(result->status().code(), 0) << result->status().message();
+    if (!result.ok()) return result.status();
+    if (result->status().code() != 0) {
+      return absl::InternalError(result->status().message());
+    }
     return std::make_pair((*session)->opened().session().pipelines(),
                           *std::move(result));
   };
   v1::OpenSession plain;
   plain.set_session_id("default-pipeline");
-  const auto [by_default, reread] = first_frame(plain);
+  const auto plain_first = first_frame(plain);
+  ASSERT_TRUE(plain_first.ok()) << plain_first.status();
+  const auto& [by_default, reread] = *plain_first;
   EXPECT_EQ(by_default.gesture_recognizer(),
             v1::GESTURE_RECOGNIZER_DETECTOR_CNN);
   EXPECT_EQ(by_default.gesture_vote_frames(),
             static_cast<uint32_t>(perception::kDefaultVoteFramesDetectorCnn));
   open.set_session_id("pipeline-b-first-frame");
-  const v1::FrameResult detected_only = first_frame(open).second;
+  const auto b_first = first_frame(open);
+  ASSERT_TRUE(b_first.ok()) << b_first.status();
+  const v1::FrameResult& detected_only = b_first->second;
   ASSERT_EQ(reread.hands_size(), 2);
   ASSERT_EQ(detected_only.hands_size(), 2);
   for (const v1::HandDetection& h : reread.hands()) {
