@@ -37,7 +37,10 @@ DetectorGestureRecognizer::Create(
                      ": class_names: none is a gesture (zero, one, two, "
                      "three, four, five, left, right, pic, ok)"));
   }
-  auto boxes = OnnxBoxDetector::Create(std::move(model), std::move(reported));
+  // The classifier names each hand, so the detector only has to find them.
+  const bool any_class = classifier != nullptr;
+  auto boxes =
+      OnnxBoxDetector::Create(std::move(model), std::move(reported), any_class);
   if (!boxes.ok()) return boxes.status();
   std::unique_ptr<GestureClassifier> rereader;
   if (classifier != nullptr) {

@@ -49,7 +49,10 @@ class DetectorGestureRecognizer : public GestureRecognizer {
       std::shared_ptr<const LoadedDetectorModel> classifier = nullptr);
 
   // The detector's boxes above the description's score_threshold, after
-  // its per-class suppression, go to AssignSides. With a classifier each
+  // its per-class suppression, go to AssignSides. With a classifier the
+  // detector only finds hands: a box scores the sum of its gesture classes'
+  // scores (OutputDecoding::any_class; a hand split between two look-alike
+  // gestures is still a hand) and boxes are suppressed across classes; each
   // box's gesture is the classifier's, and its confidence the detector's
   // score times the classifier's probability (a confident reading of a
   // doubtful box does not outrank a real hand). `time` is unused.

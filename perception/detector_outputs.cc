@@ -51,6 +51,40 @@ std::optional<cv::Rect2f> ToImage(float x0, float y0, float x1, float y1,
   return cv::Rect2f(x0, y0, x1 - x0, y1 - y0);
 }
 
+// The reported class with the highest of `scores` (one per class), or -1
+// when none is reported.
+int BestReported(const float* scores, const std::vector<bool>& reported) {
+  int best = -1;
+  for (int k = 0; k < static_cast<int>(reported.size()); ++k) {
+    if (reported[k] && (best < 0 || scores[k] > scores[best])) best = k;
+  }
+  return best;
+}
+
+// The sum of the reported classes' `scores`, at most 1 (any_class).
+float AnyReported(const float* scores, const std::vector<bool>& reported) {
+  float sum = 0;
+  for (int k = 0; k < static_cast<int>(reported.size()); ++k) {
+    if (reported[k]) sum += scores[k];
+  }
+  return std::min(sum, 1.0f);
+}
+
+// Whether `map[row, col]` is at least each of its 3x3 neighbours.
+bool IsPeak(const float* map, int rows, int cols, int row, int col) {
+  const float v = map[row * cols + col];
+  for (int dr = -1; dr <= 1; ++dr) {
+    for (int dc = -1; dc <= 1; ++dc) {
+      const int r = row + dr, q = col + dc;
+      if ((dr || dc) && r >= 0 && r < rows && q >= 0 && q < cols &&
+          map[r * cols + q] > v) {
+        return false;
+      }
+    }
+  }
+  return true;
+}
+
 }  // namespace
 
 float Iou(const cv::Rect2f& a, const cv::Rect2f& b) {
@@ -60,7 +94,8 @@ float Iou(const cv::Rect2f& a, const cv::Rect2f& b) {
 }
 
 std::vector<ClassDetection> SuppressOverlaps(
-    std::vector<ClassDetection> detections, float nms_iou) {
+    std::vector<ClassDetection> detections, float nms_iou,
+    bool across_classes) {
   std::sort(detections.begin(), detections.end(),
             [](const ClassDetection& a, const ClassDetection& b) {
               return a.confidence > b.confidence;
@@ -69,7 +104,7 @@ std::vector<ClassDetection> SuppressOverlaps(
   for (const ClassDetection& d : detections) {
     const bool overlaps =
         std::any_of(kept.begin(), kept.end(), [&](const ClassDetection& k) {
-          return k.class_index == d.class_index &&
+          return (across_classes || k.class_index == d.class_index) &&
                  (nms_iou <= 0 || Iou(k.box, d.box) > nms_iou);
         });
     if (!overlaps) kept.push_back(d);
@@ -96,10 +131,16 @@ absl::StatusOr<std::vector<ClassDetection>> DecodeClassifyRegress(
   const float top = *std::max_element(logits, logits + n);
   float sum = 0;
   for (int k = 0; k < n; ++k) sum += std::exp(logits[k] - top);
-  const int best =
-      static_cast<int>(std::max_element(logits, logits + n) - logits);
-  const float confidence = 1.0f / sum;  // exp(top - top) / sum.
+  int best = static_cast<int>(std::max_element(logits, logits + n) - logits);
+  float confidence = 1.0f / sum;  // exp(top - top) / sum.
   std::vector<ClassDetection> found;
+  if (decoding.any_class) {
+    std::vector<float> p(n);
+    for (int k = 0; k < n; ++k) p[k] = std::exp(logits[k] - top) / sum;
+    best = BestReported(p.data(), decoding.reported);
+    if (best < 0) return found;
+    confidence = AnyReported(p.data(), decoding.reported);
+  }
   if (!decoding.reported[best] || confidence < decoding.score_threshold)
     return found;
   const float* b = boxes + 4 * best;
@@ -130,42 +171,50 @@ absl::StatusOr<std::vector<ClassDetection>> DecodeCenterGrid(
   const int gh = centres.size[2], gw = centres.size[3];
   const float stride_x = static_cast<float>(decoding.input.width) / gw;
   const float stride_y = static_cast<float>(decoding.input.height) / gh;
-  // Thresholding the logit avoids a sigmoid per cell.
   const float t = decoding.score_threshold;
-  const float logit_threshold = t <= 0   ? -INFINITY
-                                : t >= 1 ? INFINITY
-                                         : std::log(t / (1 - t));
   const float* box = boxes.ptr<float>();
   const int plane = gh * gw;
   std::vector<ClassDetection> found;
+  auto add = [&](int cell, int class_index, float confidence) {
+    const int row = cell / gw, col = cell % gw;
+    const float cx = (col + Sigmoid(box[cell])) * stride_x;
+    const float cy = (row + Sigmoid(box[plane + cell])) * stride_y;
+    const float w = std::exp(std::min(box[2 * plane + cell], 20.0f));
+    const float h = std::exp(std::min(box[3 * plane + cell], 20.0f));
+    if (std::optional<cv::Rect2f> r =
+            ToImage(cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2, decoding)) {
+      found.push_back({*r, class_index, confidence});
+    }
+  };
+  if (decoding.any_class) {
+    // Per cell the classes' scores side by side, then the cell's sum.
+    std::vector<float> scores(static_cast<size_t>(n)), any(plane);
+    std::vector<int> best(plane);
+    for (int i = 0; i < plane; ++i) {
+      for (int k = 0; k < n; ++k) {
+        scores[k] = Sigmoid(centres.ptr<float>()[k * plane + i]);
+      }
+      best[i] = BestReported(scores.data(), decoding.reported);
+      any[i] = best[i] < 0 ? 0 : AnyReported(scores.data(), decoding.reported);
+    }
+    for (int i = 0; i < plane; ++i) {
+      if (best[i] >= 0 && any[i] >= t &&
+          IsPeak(any.data(), gh, gw, i / gw, i % gw)) {
+        add(i, best[i], any[i]);
+      }
+    }
+    return SuppressOverlaps(std::move(found), decoding.nms_iou, true);
+  }
+  // Thresholding the logit avoids a sigmoid per cell.
+  const float logit_threshold = t <= 0   ? -INFINITY
+                                : t >= 1 ? INFINITY
+                                         : std::log(t / (1 - t));
   for (int k = 0; k < n; ++k) {
     if (!decoding.reported[k]) continue;
     const float* c = centres.ptr<float>() + k * plane;
-    for (int row = 0; row < gh; ++row) {
-      for (int col = 0; col < gw; ++col) {
-        const float v = c[row * gw + col];
-        if (v < logit_threshold) continue;
-        bool peak = true;
-        for (int dr = -1; dr <= 1 && peak; ++dr) {
-          for (int dc = -1; dc <= 1; ++dc) {
-            const int r = row + dr, q = col + dc;
-            if ((dr || dc) && r >= 0 && r < gh && q >= 0 && q < gw &&
-                c[r * gw + q] > v) {
-              peak = false;
-              break;
-            }
-          }
-        }
-        if (!peak) continue;
-        const int i = row * gw + col;
-        const float cx = (col + Sigmoid(box[i])) * stride_x;
-        const float cy = (row + Sigmoid(box[plane + i])) * stride_y;
-        const float w = std::exp(std::min(box[2 * plane + i], 20.0f));
-        const float h = std::exp(std::min(box[3 * plane + i], 20.0f));
-        if (std::optional<cv::Rect2f> r = ToImage(
-                cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2, decoding)) {
-          found.push_back({*r, k, Sigmoid(v)});
-        }
+    for (int i = 0; i < plane; ++i) {
+      if (c[i] >= logit_threshold && IsPeak(c, gh, gw, i / gw, i % gw)) {
+        add(i, k, Sigmoid(c[i]));
       }
     }
   }
@@ -190,15 +239,24 @@ absl::StatusOr<std::vector<ClassDetection>> DecodeSsd(
   for (int i = 0; i < boxes.size[1]; ++i) {
     const float* b = boxes.ptr<float>() + 4 * i;
     const float* p = scores.ptr<float>() + n * i;
-    for (int k = 0; k < n; ++k) {
-      if (!decoding.reported[k] || p[k] < decoding.score_threshold) continue;
+    auto add = [&](int k, float confidence) {
+      if (confidence < decoding.score_threshold) return;
       if (std::optional<cv::Rect2f> r =
               ToImage(b[0] * w, b[1] * h, b[2] * w, b[3] * h, decoding)) {
-        found.push_back({*r, k, p[k]});
+        found.push_back({*r, k, confidence});
       }
+    };
+    if (decoding.any_class) {
+      const int best = BestReported(p, decoding.reported);
+      if (best >= 0) add(best, AnyReported(p, decoding.reported));
+      continue;
+    }
+    for (int k = 0; k < n; ++k) {
+      if (decoding.reported[k]) add(k, p[k]);
     }
   }
-  return SuppressOverlaps(std::move(found), decoding.nms_iou);
+  return SuppressOverlaps(std::move(found), decoding.nms_iou,
+                          decoding.any_class);
 }
 
 absl::StatusOr<std::vector<ClassDetection>> DecodeYolo(
@@ -215,8 +273,13 @@ absl::StatusOr<std::vector<ClassDetection>> DecodeYolo(
   for (int i = 0; i < rows.size[1]; ++i) {
     const float* r = rows.ptr<float>() + (5 + n) * i;
     const float* p = r + 5;
-    const int k = static_cast<int>(std::max_element(p, p + n) - p);
-    const float score = r[4] * p[k];
+    int k = static_cast<int>(std::max_element(p, p + n) - p);
+    float score = r[4] * p[k];
+    if (decoding.any_class) {
+      k = BestReported(p, decoding.reported);
+      if (k < 0) continue;
+      score = r[4] * AnyReported(p, decoding.reported);
+    }
     if (!decoding.reported[k] || score < decoding.score_threshold) continue;
     if (std::optional<cv::Rect2f> box =
             ToImage(r[0] - r[2] / 2, r[1] - r[3] / 2, r[0] + r[2] / 2,
@@ -224,7 +287,8 @@ absl::StatusOr<std::vector<ClassDetection>> DecodeYolo(
       found.push_back({*box, k, score});
     }
   }
-  return SuppressOverlaps(std::move(found), decoding.nms_iou);
+  return SuppressOverlaps(std::move(found), decoding.nms_iou,
+                          decoding.any_class);
 }
 
 absl::StatusOr<std::vector<ClassDetection>> DecodeOutputs(

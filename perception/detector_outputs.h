@@ -33,6 +33,14 @@ struct OutputDecoding {
   std::vector<bool> reported;
   float score_threshold = 0.5f;
   float nms_iou = 0;  // 0: the best box of each class only.
+  // Whether an object's class is left to a later reader (the gesture CNN
+  // re-reading the detector's hands). Then each location (cell, prior,
+  // row; the whole image for CLASSIFY_REGRESS) scores the sum of its
+  // reported classes' scores, at most 1, and is named by the best of them;
+  // suppression is across classes. So an object the network is sure of but
+  // splits between two look-alike classes (four and five at a low
+  // resolution) is still found.
+  bool any_class = false;
 };
 
 // OUTPUT_LAYOUT_CLASSIFY_REGRESS: outputs {logits [1, n], boxes [1, 4n]}.
@@ -64,12 +72,13 @@ absl::StatusOr<std::vector<ClassDetection>> DecodeOutputs(
     OutputLayout layout, const std::vector<cv::Mat>& outputs,
     const OutputDecoding& decoding);
 
-// Greedy per-class non-maximum suppression of `detections` (any order):
-// keeps the most confident, drops boxes of its class index overlapping it
-// by more than `nms_iou` (with 0: keeps one per class). Result most
-// confident first.
+// Greedy non-maximum suppression of `detections` (any order): keeps the
+// most confident, drops boxes of its class index (of any class when
+// `across_classes`) overlapping it by more than `nms_iou` (with 0: keeps
+// one per class, or one in all). Result most confident first.
 std::vector<ClassDetection> SuppressOverlaps(
-    std::vector<ClassDetection> detections, float nms_iou);
+    std::vector<ClassDetection> detections, float nms_iou,
+    bool across_classes = false);
 
 float Iou(const cv::Rect2f& a, const cv::Rect2f& b);
 

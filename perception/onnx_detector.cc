@@ -129,7 +129,7 @@ absl::StatusOr<std::shared_ptr<const LoadedDetectorModel>> MakeDetectorModel(
 
 absl::StatusOr<OnnxBoxDetector> OnnxBoxDetector::Create(
     std::shared_ptr<const LoadedDetectorModel> model,
-    std::vector<bool> reported) {
+    std::vector<bool> reported, bool any_class) {
   if (model->description.layout() == OUTPUT_LAYOUT_CLASSIFIER) {
     return absl::InvalidArgumentError(absl::StrCat(
         model->source,
@@ -144,17 +144,18 @@ absl::StatusOr<OnnxBoxDetector> OnnxBoxDetector::Create(
   }
   absl::StatusOr<OnnxNetwork> network = OnnxNetwork::Create(std::move(model));
   if (!network.ok()) return network.status();
-  return OnnxBoxDetector(*std::move(network), std::move(reported));
+  return OnnxBoxDetector(*std::move(network), std::move(reported), any_class);
 }
 
 OnnxBoxDetector::OnnxBoxDetector(OnnxNetwork network,
-                                 std::vector<bool> reported)
+                                 std::vector<bool> reported, bool any_class)
     : network_(std::move(network)) {
   const DetectorModel& d = network_.model().description;
   decoding_.input = cv::Size(d.input_width(), d.input_height());
   decoding_.reported = std::move(reported);
   decoding_.score_threshold = d.score_threshold();
   decoding_.nms_iou = d.nms_iou();
+  decoding_.any_class = any_class;
 }
 
 absl::StatusOr<std::vector<cv::Mat>> OnnxBoxDetector::Forward(

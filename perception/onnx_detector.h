@@ -54,12 +54,14 @@ class OnnxBoxDetector {
  public:
   // `reported` has one entry per class name: whether boxes of that class
   // are returned (the others, e.g. "background", are read and ignored).
+  // With `any_class` the caller names the classes itself, and objects are
+  // found by their reported classes' summed score (OutputDecoding).
   // INVALID_ARGUMENT, naming the model's source, when `reported` has the
   // wrong size, the model is a crop classifier (OUTPUT_LAYOUT_CLASSIFIER:
   // use OnnxClassifier) or the network cannot be built.
   static absl::StatusOr<OnnxBoxDetector> Create(
       std::shared_ptr<const LoadedDetectorModel> model,
-      std::vector<bool> reported);
+      std::vector<bool> reported, bool any_class = false);
 
   // The reported classes' boxes in one BGR8 frame, most confident first.
   absl::StatusOr<std::vector<ClassDetection>> Detect(const cv::Mat& bgr);
@@ -71,7 +73,8 @@ class OnnxBoxDetector {
   const LoadedDetectorModel& model() const { return network_.model(); }
 
  private:
-  OnnxBoxDetector(OnnxNetwork network, std::vector<bool> reported);
+  OnnxBoxDetector(OnnxNetwork network, std::vector<bool> reported,
+                  bool any_class);
 
   OnnxNetwork network_;
   OutputDecoding decoding_;

@@ -149,6 +149,15 @@ TEST_F(DetectorGestureRecognizerTest, ClassifierRereadsEachDetectedHand) {
   EXPECT_EQ((*detector_only)->classifier_model(), nullptr);
   auto classifier = GestureClassifier::Create(*cnn);
   ASSERT_TRUE(classifier.ok()) << classifier.status();
+  // With the CNN naming the hands, the detector scores them by all their
+  // gesture classes together.
+  std::vector<bool> gestures((*model)->description.class_names_size(), false);
+  for (int k = 0; k < (*model)->description.class_names_size(); ++k) {
+    gestures[k] =
+        fsm::GestureFromName((*model)->description.class_names(k)).has_value();
+  }
+  auto any_class = OnnxBoxDetector::Create(*model, gestures, true);
+  ASSERT_TRUE(any_class.ok()) << any_class.status();
 
   cv::Mat frame(480, 640, CV_8UC3, cv::Scalar(20, 20, 20));
   cv::rectangle(frame, cv::Rect(88, 168, 80, 80), cv::Scalar(255, 255, 255),
@@ -159,6 +168,8 @@ TEST_F(DetectorGestureRecognizerTest, ClassifierRereadsEachDetectedHand) {
   ASSERT_TRUE(found.ok()) << found.status();
   auto hands = (*reread)->Recognize(frame, absl::Now());
   ASSERT_TRUE(hands.ok()) << hands.status();
+  auto scored = any_class->Detect(frame);
+  ASSERT_TRUE(scored.ok()) << scored.status();
   ASSERT_EQ(hands->size(), 2u);
   ASSERT_EQ(found->size(), 2u);
   for (const HandDetection& h : *hands) {
@@ -167,11 +178,16 @@ TEST_F(DetectorGestureRecognizerTest, ClassifierRereadsEachDetectedHand) {
                      [&](const HandDetection& f) { return f.side == h.side; });
     ASSERT_NE(same_side, found->end());
     EXPECT_EQ(h.box, same_side->box);
+    const auto same_box =
+        std::find_if(scored->begin(), scored->end(),
+                     [&](const ClassDetection& d) { return d.box == h.box; });
+    ASSERT_NE(same_box, scored->end());
+    EXPECT_GE(same_box->confidence, same_side->confidence);
     auto cnn_reading = (*classifier)->Classify(frame, h.box);
     ASSERT_TRUE(cnn_reading.ok()) << cnn_reading.status();
     EXPECT_EQ(h.gesture, cnn_reading->gesture);
     EXPECT_FLOAT_EQ(h.confidence,
-                    same_side->confidence * cnn_reading->confidence);
+                    same_box->confidence * cnn_reading->confidence);
   }
 }
 

@@ -482,5 +482,71 @@ TEST(DecodeTest, ClassIndicesAreKeptAndSuppressedApart) {
               HasSubstr("not a detector layout"));
 }
 
+// any_class: an object split between two classes, each below the
+// threshold, is found by their sum, named by the better one; and boxes of
+// different classes on one spot suppress each other.
+TEST(DecodeTest, AnyClassFindsObjectsSplitBetweenClasses) {
+  OutputDecoding d = Decoding({true, true, false});  // The third: background.
+  // Centre grid, 2x4 cells, three classes: at (1, 2) classes 0 and 1 score
+  // 0.3 and 0.35 (sum 0.65), the background 0.9; elsewhere nothing.
+  auto logit = [](float p) { return std::log(p / (1 - p)); };
+  std::vector<float> centres(3 * 8, -10.0f);
+  centres[0 * 8 + 6] = logit(0.3f);
+  centres[1 * 8 + 6] = logit(0.35f);
+  centres[2 * 8 + 6] = logit(0.9f);
+  const std::vector<float> boxes(4 * 8, 0.0f);
+  const std::vector<cv::Mat> grid = {Blob({1, 3, 2, 4}, centres),
+                                     Blob({1, 4, 2, 4}, boxes)};
+  auto per_class = DecodeCenterGrid(grid, d);
+  ASSERT_TRUE(per_class.ok()) << per_class.status();
+  EXPECT_TRUE(per_class->empty());
+  d.any_class = true;
+  auto any = DecodeCenterGrid(grid, d);
+  ASSERT_TRUE(any.ok()) << any.status();
+  ASSERT_EQ(any->size(), 1u);
+  EXPECT_EQ((*any)[0].class_index, 1);
+  EXPECT_NEAR((*any)[0].confidence, 0.65f, 1e-5);  // Background not counted.
+  EXPECT_NEAR((*any)[0].box.x, (62.5 - 0.5) * 2, 1e-3);  // 1 x 1 input px.
+
+  // SSD: two priors on one spot, their best classes 0 (0.3 + 0.3: a tie
+  // goes to the first) and 1 (0.2 + 0.4): both found by their sums, one
+  // kept across classes.
+  const cv::Mat ssd_boxes = Blob({1, 2, 4}, {0.1f, 0.1f, 0.5f, 0.5f,  //
+                                             0.1f, 0.1f, 0.5f, 0.5f});
+  const cv::Mat scores = Blob({1, 2, 3}, {0.3f, 0.3f, 0.4f, 0.2f, 0.4f, 0.4f});
+  d.any_class = false;
+  auto ssd = DecodeSsd({ssd_boxes, scores}, d);
+  ASSERT_TRUE(ssd.ok()) << ssd.status();
+  EXPECT_TRUE(ssd->empty());
+  d.any_class = true;
+  ssd = DecodeSsd({ssd_boxes, scores}, d);
+  ASSERT_TRUE(ssd.ok()) << ssd.status();
+  ASSERT_EQ(ssd->size(), 1u);
+  EXPECT_NEAR((*ssd)[0].confidence, 0.6f, 1e-6);
+
+  // YOLO: objectness 0.9 x (0.3 + 0.4) = 0.63, named by class 1.
+  const cv::Mat rows =
+      Blob({1, 1, 8}, {50, 25, 20, 10, 0.9f, 0.3f, 0.4f, 0.3f});
+  auto yolo = DecodeYolo({rows}, d);
+  ASSERT_TRUE(yolo.ok()) << yolo.status();
+  ASSERT_EQ(yolo->size(), 1u);
+  EXPECT_EQ((*yolo)[0].class_index, 1);
+  EXPECT_NEAR((*yolo)[0].confidence, 0.63f, 1e-6);
+
+  // Classify + regress: the reported classes' soft-max probabilities add
+  // up (e^1 + e^1.01 over the three, the background's e^1.5 included),
+  // the box is the best reported class's.
+  const cv::Mat cr_boxes =
+      Blob({1, 12}, {0, 0, 1, 1, 0.1f, 0.2f, 0.5f, 0.6f, 0, 0, 1, 1});
+  auto cr =
+      DecodeClassifyRegress({Blob({1, 3}, {1, 1.01f, 1.5f}), cr_boxes}, d);
+  ASSERT_TRUE(cr.ok()) << cr.status();
+  ASSERT_EQ(cr->size(), 1u);
+  EXPECT_EQ((*cr)[0].class_index, 1);
+  const double e = std::exp(1.0) + std::exp(1.01);
+  EXPECT_NEAR((*cr)[0].confidence, e / (e + std::exp(1.5)), 1e-5);
+  EXPECT_NEAR((*cr)[0].box.x, 20, 1e-4);
+}
+
 }  // namespace
 }  // namespace diverlink::perception

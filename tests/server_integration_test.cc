@@ -1691,8 +1691,9 @@ TEST(GestureDetectorTest, DetectorSessionReportsHandsOfTheDetector) {
     EXPECT_TRUE(r->has_observed_token());
   }
   // By default the setting's detector finds the hands and the gesture CNN
-  // reads them: the same boxes, no more confident than the detector's (each
-  // on its session's first frame, so that no earlier frame votes).
+  // reads them: the same boxes as the detector's own (each on its session's
+  // first frame, so that no earlier frame votes), with confidences in
+  // (0, 1] (detector_gesture_recognizer_test checks how they are made).
   // A session that fails to open or to answer is an error, not a crash.
   auto first_frame = [&](const v1::OpenSession& asking)
       -> absl::StatusOr<std::pair<v1::PipelineConfig, v1::FrameResult>> {
@@ -1729,7 +1730,8 @@ TEST(GestureDetectorTest, DetectorSessionReportsHandsOfTheDetector) {
     EXPECT_EQ(h.source(), v1::DETECTION_SOURCE_DETECTOR_CNN);
     EXPECT_FLOAT_EQ(h.box().x_min(), detected->box().x_min());
     EXPECT_FLOAT_EQ(h.box().y_max(), detected->box().y_max());
-    EXPECT_LE(h.confidence(), detected->confidence());
+    EXPECT_GT(h.confidence(), 0);
+    EXPECT_LE(h.confidence(), 1);
   }
   // The region pipeline is there for a session that asks.
   v1::OpenSession asking_for_a = plain;
