@@ -87,7 +87,7 @@ ABSL_FLAG(int, video_sets, 1,
 ABSL_FLAG(int, vote_frames, 0,
           "gestures: each hand's gesture is voted over its side's last this "
           "many frames (perception/gesture_vote.h; 1: each frame alone); 0: "
-          "the server's default for the pipeline (1 for detector-cnn, 5 for "
+          "the server's default for the pipeline (3 for detector-cnn, 5 for "
           "the others).");
 
 namespace {

@@ -32,9 +32,10 @@ namespace diverlink::perception {
 // The windows the server and the evaluation use unless told, chosen on the
 // sim's val split (docs/gestures.md): the detector's and the region
 // pipeline's own readings gain from a vote over 5 frames; the gesture CNN's
-// readings of the detector's hands do not (the vote only lags them).
+// readings of the detector's hands, misread more rarely, from one over 3
+// (longer windows lag each new gesture by more than they fix).
 inline constexpr int kDefaultVoteFrames = 5;
-inline constexpr int kDefaultVoteFramesDetectorCnn = 1;
+inline constexpr int kDefaultVoteFramesDetectorCnn = 3;
 // The one of the two for a recognizer, by whether the CNN reads the
 // detector's hands.
 constexpr int DefaultVoteFrames(bool cnn_reads_detected_hands) {

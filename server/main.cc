@@ -69,7 +69,7 @@ ABSL_FLAG(std::vector<std::string>, hand_colours,
           "(docs/gestures.md).");
 ABSL_FLAG(int, gesture_vote_frames, 0,
           "Frames each hand's gesture is voted over in sessions that set "
-          "none, 1-30; 0: each recognizer's own, 1 for the detector + CNN "
+          "none, 1-30; 0: each recognizer's own, 3 for the detector + CNN "
           "and 5 for the others (docs/gestures.md).");
 ABSL_FLAG(std::string, tls_cert, "",
           "PEM server certificate for TLS on the TCP addresses (with "
