@@ -151,8 +151,8 @@ def read_served_hands(results_jsonl: str, min_iou: float = SERVED_MIN_IOU,
                 for hand in row["result"].get("hands", []):
                     b = hand["box"]  # Proto JSON leaves out a zero edge.
                     found = tuple(float(b.get(k, 0)) for k in ("x_min", "y_min", "x_max", "y_max"))
-                    best = max(labels, key=lambda lb: _iou(found, lb[1]), default=None)
-                    if best is not None and _iou(found, best[1]) >= min_iou:
+                    best = max(labels, key=lambda lb: iou(found, lb[1]), default=None)
+                    if best is not None and iou(found, best[1]) >= min_iou:
                         boxes.append(Box(str(best[0]), *found))
             except (KeyError, IndexError, TypeError, ValueError, OSError) as e:
                 raise LabelError(f"{results_jsonl}:{line_no}: {e!r}") from e
@@ -161,7 +161,7 @@ def read_served_hands(results_jsonl: str, min_iou: float = SERVED_MIN_IOU,
     return samples
 
 
-def _iou(a, b) -> float:
+def iou(a, b) -> float:
     """IoU of two (x_min, y_min, x_max, y_max) boxes."""
     w = min(a[2], b[2]) - max(a[0], b[0])
     h = min(a[3], b[3]) - max(a[1], b[1])

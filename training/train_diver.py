@@ -186,7 +186,7 @@ def decode_peaks(centres, box_out, stride, threshold, nms_iou=0.3):
         found.sort(key=lambda f: -f[1])
         kept = []
         for f in found:
-            if all(k[0] != f[0] or iou(k[2:], f[2:]) <= nms_iou for k in kept):
+            if all(k[0] != f[0] or datasets.iou(k[2:], f[2:]) <= nms_iou for k in kept):
                 kept.append(f)
         results.append(kept)
     return results
@@ -202,7 +202,7 @@ def hand_metrics(predictions, boxes):
         for c, *box in image_boxes:
             hands += 1
             match = next((j for j, f in enumerate(found)
-                          if j not in used and f[0] == c and iou(f[2:], box) >= 0.5), None)
+                          if j not in used and f[0] == c and datasets.iou(f[2:], box) >= 0.5), None)
             if match is not None:
                 used.add(match)
                 correct += 1
@@ -253,14 +253,6 @@ def decode_paper(logits, box_out, size, threshold):
 
 # --- Evaluation (../shared/spec/metrics.md: IoU >= 0.5). ---------------------
 
-def iou(a, b):
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
-
-
 def diver_metrics(predictions, boxes):
     """Positive / missed / wrong over frames with a diver, mean IoU over the
     positives, false alarms over frames without one. Predictions and boxes
@@ -277,7 +269,7 @@ def diver_metrics(predictions, boxes):
         if best is None:
             missed += 1
             continue
-        overlap = max(iou(best[2:], d) for d in divers)
+        overlap = max(datasets.iou(best[2:], d) for d in divers)
         if overlap >= 0.5:
             pos += 1
             ious.append(overlap)

@@ -136,13 +136,20 @@ def write_truth(path, frames):
                           for side, g, box, px in hands]}) + "\n")
 
 
+def write_episode(root, frames):
+    """A sim episode folder root/signer-1 with `frames` NNNNNN.jpg images
+    (no truth.jsonl yet); returns its path."""
+    episode = os.path.join(root, "signer-1")
+    os.makedirs(episode)
+    for i in range(frames):
+        write_image(os.path.join(episode, f"{i:06d}.jpg"))
+    return episode
+
+
 class SimHandsReaderTest(unittest.TestCase):
     def setUp(self):
         self.dir = tempfile.TemporaryDirectory()
-        self.episode = os.path.join(self.dir.name, "signer-1")
-        os.makedirs(self.episode)
-        for i in range(3):
-            write_image(os.path.join(self.episode, f"{i:06d}.jpg"))
+        self.episode = write_episode(self.dir.name, 3)
 
     def tearDown(self):
         self.dir.cleanup()
@@ -176,10 +183,7 @@ class ServedHandsReaderTest(unittest.TestCase):
 
     def setUp(self):
         self.dir = tempfile.TemporaryDirectory()
-        self.episode = os.path.join(self.dir.name, "signer-1")
-        os.makedirs(self.episode)
-        for i in range(2):
-            write_image(os.path.join(self.episode, f"{i:06d}.jpg"))
+        self.episode = write_episode(self.dir.name, 2)
         write_truth(os.path.join(self.episode, "truth.jsonl"), [
             (False, [("left", "ok", [40, 10, 52, 24], 150), ("right", "five", [12, 10, 24, 24], 150)]),
             (False, [("left", "pic", [40, 10, 52, 24], 40)]),  # Too few pixels to label.
