@@ -273,14 +273,13 @@ absl::StatusOr<std::vector<ClassDetection>> DecodeYolo(
   for (int i = 0; i < rows.size[1]; ++i) {
     const float* r = rows.ptr<float>() + (5 + n) * i;
     const float* p = r + 5;
-    int k = static_cast<int>(std::max_element(p, p + n) - p);
-    float score = r[4] * p[k];
-    if (decoding.any_class) {
-      k = BestReported(p, decoding.reported);
-      if (k < 0) continue;
-      score = r[4] * AnyReported(p, decoding.reported);
-    }
-    if (!decoding.reported[k] || score < decoding.score_threshold) continue;
+    const int k = decoding.any_class
+                      ? BestReported(p, decoding.reported)
+                      : static_cast<int>(std::max_element(p, p + n) - p);
+    if (k < 0 || !decoding.reported[k]) continue;
+    const float score =
+        r[4] * (decoding.any_class ? AnyReported(p, decoding.reported) : p[k]);
+    if (score < decoding.score_threshold) continue;
     if (std::optional<cv::Rect2f> box =
             ToImage(r[0] - r[2] / 2, r[1] - r[3] / 2, r[0] + r[2] / 2,
                     r[1] + r[3] / 2, decoding)) {
