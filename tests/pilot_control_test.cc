@@ -2,7 +2,8 @@
 //
 // The pilot's controller without any transport: the PIDs (step response,
 // saturation and anti-windup, derivative kick), the visual servo and its
-// lost-target behaviour, the watchdog and the slew limit.
+// lost-target behaviour, the watchdog, the slew limit and the distance held
+// while the diver signs.
 
 #include <cmath>
 
@@ -309,6 +310,57 @@ TEST(ControllerTest, FollowsTheTrackedDiverNotTheMostConfidentNewcomer) {
   (*c)->OnResult(two, At(0.1));
   ASSERT_TRUE((*c)->followed().has_value());
   EXPECT_NEAR((*c)->followed()->x_min, 0.1, 1e-6);
+}
+
+// A diver far away and centred: the servo wants forward speed.
+v1::FrameResult FarDiver(double t) {
+  v1::FrameResult r = DiverAt(0.45, 0.55, t);
+  r.mutable_divers(0)->mutable_normalized_box()->set_y_min(0.45f);
+  r.mutable_divers(0)->mutable_normalized_box()->set_y_max(0.55f);
+  return r;
+}
+
+// Forward speed after 2 s of `result_at` results.
+double SpeedAfterTwoSeconds(v1::FrameResult (*result_at)(double)) {
+  auto c = Controller::Create(TestConfig(), nullptr);
+  EXPECT_TRUE(c.ok()) << c.status();
+  double speed = 0;
+  for (int i = 0; i <= 40; ++i) {
+    const double t = i * 0.05;
+    (*c)->OnResult(result_at(t), At(t));
+    speed = (*c)->Tick(At(t)).speed;
+  }
+  return speed;
+}
+
+TEST(ControllerTest, HoldsItsDistanceOnlyWhileTheDiverSigns) {
+  ASSERT_TRUE(TestConfig().servo().hold_distance_while_signing());
+  EXPECT_GT(SpeedAfterTwoSeconds(FarDiver), 0.5);
+  // Hands alone, as the recognizer reports them on a swimming diver: the
+  // robot keeps up.
+  EXPECT_GT(SpeedAfterTwoSeconds([](double t) {
+              v1::FrameResult r = FarDiver(t);
+              r.add_hands()->set_confidence(0.4f);
+              r.add_hands()->set_confidence(0.3f);
+              r.mutable_decoder()->mutable_held_token()->set_name("FOLLOW");
+              r.mutable_decoder()->set_held_token_valid(false);
+              return r;
+            }),
+            0.5);
+  // A token the decoder can take, or a half-signed instruction: it stops.
+  EXPECT_EQ(SpeedAfterTwoSeconds([](double t) {
+              v1::FrameResult r = FarDiver(t);
+              r.mutable_decoder()->mutable_held_token()->set_name("STOP");
+              r.mutable_decoder()->set_held_token_valid(true);
+              return r;
+            }),
+            0);
+  EXPECT_EQ(SpeedAfterTwoSeconds([](double t) {
+              v1::FrameResult r = FarDiver(t);
+              r.mutable_decoder()->add_accepted_tokens()->set_name("STOP");
+              return r;
+            }),
+            0);
 }
 
 TEST(ControllerTest, RefusesAConfigThatCannotWorkNamingTheField) {

@@ -107,8 +107,13 @@ void Controller::OnLinkDropped() { last_result_.reset(); }
 void Controller::OnResult(const v1::FrameResult& result, absl::Time now) {
   last_result_ = now;
   if (result.status().code() != 0) return;
-  diver_signing_ =
-      result.hands_size() > 0 || result.decoder().accepted_tokens_size() > 0;
+  // A hand alone is no sign of talking: the recognizer also reports hands
+  // on a diver who swims. A held token the grammar can take (both hands,
+  // read as a pair that goes somewhere from here) or a half-signed
+  // instruction is.
+  const v1::DecoderState& decoder = result.decoder();
+  diver_signing_ = (decoder.has_held_token() && decoder.held_token_valid()) ||
+                   decoder.accepted_tokens_size() > 0;
   // Follow the diver followed before while the tracker keeps it; otherwise
   // the most confident one.
   const v1::DiverDetection* best = nullptr;

@@ -58,8 +58,8 @@ class Controller {
   const VisualServo& servo() const { return servo_; }
   // The box followed on the last result, if a diver was seen.
   const std::optional<NormalizedBox>& followed() const { return followed_; }
-  // Whether the diver is signing (hands or a half-signed instruction on the
-  // last result).
+  // Whether the diver is signing: on the last result, the decoder held a
+  // token it can take, or an instruction was half-signed.
   bool diver_signing() const { return diver_signing_; }
   // Whether the last tick was forced to hover by the watchdog.
   bool watchdog_tripped() const { return watchdog_tripped_; }
