@@ -227,6 +227,31 @@ def read_real_crops(folder):
     return images, np.array([c for _, c in items], np.int64)
 
 
+def load_real_context(folder, crop_scale):
+    """Crop-folder hands (read_real_crops' labels.csv) as training hands: each
+    image is taken as the served crop of a square box, so the box is its
+    central 1 / crop_scale; augment() jitters around it and repeats the
+    border where a crop reaches past the image."""
+    items = []
+    with open(os.path.join(folder, "labels.csv")) as f:
+        rows = [r for r in csv.reader(line for line in f if not line.startswith("#"))]
+    for row in rows[1:]:
+        if len(row) == 2 and row[1] in GESTURES:
+            items.append((os.path.join(folder, row[0]), GESTURES.index(row[1])))
+    patches, boxes = [], []
+    for path, _ in items:
+        bgr = cv2.imread(path, cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise SystemExit(f"{path}: cannot read the image")
+        height, width = bgr.shape[:2]
+        side = min(width, height) / crop_scale
+        patches.append(bgr)
+        boxes.append(((width - side) / 2, (height - side) / 2, side, side))
+    if not items:
+        raise SystemExit(f"{folder}/labels.csv: no labelled crops")
+    return patches, boxes, np.array([c for _, c in items], np.int64)
+
+
 def write_description(path, crop_scale):
     w, h = models.GestureNet.input_size
     lines = [
@@ -255,6 +280,11 @@ def main():
     ap.add_argument("--test", action="append", default=[],
                     help="sim test split, evaluated once after training (reported, never chosen on)")
     ap.add_argument("--real", default="", help="a labels.csv crop folder, evaluated and reported only")
+    ap.add_argument("--train_crops", default="",
+                    help="a labels.csv crop folder (e.g. ../shared/data/real/hands) mixed into "
+                         "every batch, augmented like the sim's hands")
+    ap.add_argument("--crops_share", type=float, default=0.05,
+                    help="the share of each batch drawn from --train_crops")
     ap.add_argument("--epochs", type=int, default=40)
     ap.add_argument("--batch", type=int, default=128)
     ap.add_argument("--lr", type=float, default=2e-3)
@@ -283,6 +313,10 @@ def main():
     if not train_items or not val_items:
         raise SystemExit("no training or validation hands")
     patches, boxes, train_labels = load_context(train_items)
+    if not 0 <= args.crops_share < 1:
+        raise SystemExit("--crops_share must be in [0, 1)")
+    crops = load_real_context(args.train_crops, CROP_SCALE) if args.train_crops else None
+    crops_per_batch = int(round(args.crops_share * args.batch)) if crops else 0
     val_images, val_labels = load_crops(val_items, CROP_SCALE)
     counts = np.bincount(train_labels, minlength=len(GESTURES))
     print(f"{len(train_items)} train / {len(val_items)} val hands loaded in "
@@ -322,8 +356,14 @@ def main():
         for start in range(0, len(order), args.batch):
             set_lr()
             idx = order[start:start + args.batch]
-            images, labels = augment([patches[i] for i in idx], [boxes[i] for i in idx],
-                                     train_labels[idx], rng, CROP_SCALE)
+            batch_patches, batch_boxes = [patches[i] for i in idx], [boxes[i] for i in idx]
+            batch_labels = train_labels[idx]
+            if crops_per_batch:
+                extra = rng.integers(0, len(crops[2]), crops_per_batch)
+                batch_patches += [crops[0][i] for i in extra]
+                batch_boxes += [crops[1][i] for i in extra]
+                batch_labels = np.concatenate([batch_labels, crops[2][extra]])
+            images, labels = augment(batch_patches, batch_boxes, batch_labels, rng, CROP_SCALE)
             logits = model(to_blob(images))
             loss = F.cross_entropy(logits, torch.from_numpy(labels), weight=weights)
             opt.zero_grad()
@@ -353,6 +393,7 @@ def main():
     result = {"arch": "gesture", "command": " ".join(sys.argv), "seed": args.seed,
               "classes": list(GESTURES), "crop_scale": CROP_SCALE,
               "train_hands": len(train_items), "train_per_class": dict(zip(GESTURES, counts.tolist())),
+              "train_crops": args.train_crops, "crops_per_batch": crops_per_batch,
               "val_hands": len(val_items), "steps": step, "chosen_epoch": best[1],
               "train_seconds": train_seconds, "val": val}
     if args.test:

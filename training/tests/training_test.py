@@ -312,6 +312,48 @@ class GestureCropTest(unittest.TestCase):
         self.assertEqual(sum(a != b for a, b in swapped.items()), 2)
 
 
+def write_crops(folder, rows):
+    """A crop folder as ../shared/data/real/hands lays it out: labels.csv
+    (file,class) and the crops, each a 40x40 square of one grey level."""
+    os.makedirs(folder, exist_ok=True)
+    with open(os.path.join(folder, "labels.csv"), "w") as f:
+        f.write("# crops written by the test\nfile,class\n")
+        for name, label in rows:
+            f.write(f"{name},{label}\n")
+            cv2.imwrite(os.path.join(folder, name), np.full((40, 40, 3), 100, np.uint8))
+
+
+class TrainingCropsTest(unittest.TestCase):
+    """--train_crops: each crop is taken as the served crop of its hand."""
+
+    def setUp(self):
+        self.dir = tempfile.TemporaryDirectory()
+        self.addCleanup(self.dir.cleanup)
+
+    def test_the_box_is_the_crops_centre_at_the_served_scale(self):
+        write_crops(self.dir.name, [("a.jpg", "ok"), ("b.jpg", "left"), ("c.jpg", "diver")])
+        patches, boxes, labels = train_gesture.load_real_context(self.dir.name, 1.25)
+        g = train_gesture.GESTURES
+        self.assertEqual(labels.tolist(), [g.index("ok"), g.index("left")])  # Not a gesture: skipped.
+        self.assertEqual(patches[0].shape, (40, 40, 3))
+        self.assertEqual(boxes[0], (4.0, 4.0, 32.0, 32.0))
+        # The served crop of that box is the whole image again.
+        crop, origin = train_gesture.crop_square(patches[0], boxes[0], 1.25)
+        self.assertEqual((crop.shape, origin), ((40, 40, 3), (0, 0)))
+
+    def test_an_unreadable_crop_names_the_file(self):
+        write_crops(self.dir.name, [("a.jpg", "ok")])
+        with open(os.path.join(self.dir.name, "a.jpg"), "w") as f:
+            f.write("not a jpeg")
+        with self.assertRaisesRegex(SystemExit, r"a\.jpg: cannot read the image"):
+            train_gesture.load_real_context(self.dir.name, 1.25)
+
+    def test_a_folder_without_gestures_is_refused(self):
+        write_crops(self.dir.name, [("a.jpg", "diver")])
+        with self.assertRaisesRegex(SystemExit, r"labels\.csv: no labelled crops"):
+            train_gesture.load_real_context(self.dir.name, 1.25)
+
+
 class GestureExportTest(unittest.TestCase):
     def test_lrn_exports_as_one_node_that_cv_dnn_reads(self):
         torch.manual_seed(3)
@@ -452,6 +494,13 @@ class SmokeRunTest(unittest.TestCase):
         metrics, text = self.one_step("train_gesture.py", "gesture", self.signer_data(), "--batch=4")
         self.assertEqual(len(metrics["val"]["confusion"]), 10)
         self.assertIn("layout: OUTPUT_LAYOUT_CLASSIFIER", text)
+        self.assertEqual(metrics["crops_per_batch"], 0)
+        # With crops mixed in: a quarter of the batch of 4.
+        crops = os.path.join(ARGS.export_dir, "gesture-crops")
+        write_crops(crops, [("a.jpg", "ok"), ("b.jpg", "five")])
+        metrics, _ = self.one_step("train_gesture.py", "gesture-crops-run", self.signer_data(), "--batch=4",
+                                   f"--train_crops={crops}", "--crops_share=0.25")
+        self.assertEqual(metrics["crops_per_batch"], 1)
 
 
 class LayoutExamplesTest(unittest.TestCase):
