@@ -208,48 +208,49 @@ def print_report(title, report):
     sys.stdout.flush()
 
 
-def read_real_crops(folder):
-    """../shared/data/real/hands-style crops (labels.csv: file,class): each
-    image is one hand as a detector cut it; the box is the whole image."""
+def _crop_folder(folder):
+    """../shared/data/real/hands-style crops (labels.csv: file,class; rows of
+    other classes skipped): each image is one hand as a detector cut it.
+    Returns the images (BGR) and their class indices."""
     items = []
     with open(os.path.join(folder, "labels.csv")) as f:
         rows = [r for r in csv.reader(line for line in f if not line.startswith("#"))]
     for row in rows[1:]:
         if len(row) == 2 and row[1] in GESTURES:
             items.append((os.path.join(folder, row[0]), GESTURES.index(row[1])))
-    images = np.empty((len(items), 32, 32, 3), np.uint8)
-    for i, (path, _) in enumerate(items):
-        bgr = cv2.imread(path, cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise SystemExit(f"{path}: cannot read the image")
-        # The crop is already the hand with its margin: no extra context.
-        images[i] = preprocess(bgr)
-    return images, np.array([c for _, c in items], np.int64)
-
-
-def load_real_context(folder, crop_scale):
-    """Crop-folder hands (read_real_crops' labels.csv) as training hands: each
-    image is taken as the served crop of a square box, so the box is its
-    central 1 / crop_scale; augment() jitters around it and repeats the
-    border where a crop reaches past the image."""
-    items = []
-    with open(os.path.join(folder, "labels.csv")) as f:
-        rows = [r for r in csv.reader(line for line in f if not line.startswith("#"))]
-    for row in rows[1:]:
-        if len(row) == 2 and row[1] in GESTURES:
-            items.append((os.path.join(folder, row[0]), GESTURES.index(row[1])))
-    patches, boxes = [], []
+    images = []
     for path, _ in items:
         bgr = cv2.imread(path, cv2.IMREAD_COLOR)
         if bgr is None:
             raise SystemExit(f"{path}: cannot read the image")
+        images.append(bgr)
+    return images, np.array([c for _, c in items], np.int64)
+
+
+def read_real_crops(folder):
+    """A crop folder's hands as served crops: uint8 (N, 32, 32, 3) RGB and
+    labels. The crop is already the hand with its margin: no extra context."""
+    crops, labels = _crop_folder(folder)
+    images = np.empty((len(crops), 32, 32, 3), np.uint8)
+    for i, bgr in enumerate(crops):
+        images[i] = preprocess(bgr)
+    return images, labels
+
+
+def load_real_context(folder, crop_scale):
+    """A crop folder's hands as training hands: each image is taken as the
+    served crop of a square box, so the box is its central 1 / crop_scale;
+    augment() jitters around it and repeats the border where a crop reaches
+    past the image."""
+    patches, labels = _crop_folder(folder)
+    if not patches:
+        raise SystemExit(f"{folder}/labels.csv: no labelled crops")
+    boxes = []
+    for bgr in patches:
         height, width = bgr.shape[:2]
         side = min(width, height) / crop_scale
-        patches.append(bgr)
         boxes.append(((width - side) / 2, (height - side) / 2, side, side))
-    if not items:
-        raise SystemExit(f"{folder}/labels.csv: no labelled crops")
-    return patches, boxes, np.array([c for _, c in items], np.int64)
+    return patches, boxes, labels
 
 
 def write_description(path, crop_scale):
@@ -308,15 +309,16 @@ def main():
     if args.init:
         model.load_state_dict(torch.load(args.init, map_location="cpu"))
 
+    if not 0 <= args.crops_share < 1:
+        raise SystemExit("--crops_share must be in [0, 1)")
+    crops = load_real_context(args.train_crops, CROP_SCALE) if args.train_crops else None
+    crops_per_batch = int(round(args.crops_share * args.batch)) if crops else 0
+
     t_start = time.time()
     train_items, val_items = hands(load_samples(args.train)), hands(load_samples(args.val))
     if not train_items or not val_items:
         raise SystemExit("no training or validation hands")
     patches, boxes, train_labels = load_context(train_items)
-    if not 0 <= args.crops_share < 1:
-        raise SystemExit("--crops_share must be in [0, 1)")
-    crops = load_real_context(args.train_crops, CROP_SCALE) if args.train_crops else None
-    crops_per_batch = int(round(args.crops_share * args.batch)) if crops else 0
     val_images, val_labels = load_crops(val_items, CROP_SCALE)
     counts = np.bincount(train_labels, minlength=len(GESTURES))
     print(f"{len(train_items)} train / {len(val_items)} val hands loaded in "

@@ -353,6 +353,16 @@ class TrainingCropsTest(unittest.TestCase):
         with self.assertRaisesRegex(SystemExit, r"labels\.csv: no labelled crops"):
             train_gesture.load_real_context(self.dir.name, 1.25)
 
+    def test_a_bad_share_is_refused_before_any_data_is_read(self):
+        out = os.path.join(self.dir.name, "out")
+        run = subprocess.run([sys.executable, os.path.join(TRAINING, "train_gesture.py"),
+                              "--train=sim:/nonexistent", "--val=sim:/nonexistent",
+                              f"--train_crops={self.dir.name}", "--crops_share=1.5", f"--out={out}"],
+                             capture_output=True, text=True)
+        self.assertNotEqual(run.returncode, 0)
+        self.assertIn("--crops_share must be in [0, 1)", run.stderr)
+        self.assertFalse(os.path.exists(out))
+
 
 class GestureExportTest(unittest.TestCase):
     def test_lrn_exports_as_one_node_that_cv_dnn_reads(self):
