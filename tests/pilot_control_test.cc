@@ -320,14 +320,17 @@ v1::FrameResult FarDiver(double t) {
   return r;
 }
 
-// Forward speed after 2 s of `result_at` results.
-double SpeedAfterTwoSeconds(v1::FrameResult (*result_at)(double)) {
+// Forward speed after 2 s of far-diver results, each with `extra` (hands,
+// decoder state) merged in.
+double SpeedAfterTwoSeconds(const v1::FrameResult& extra) {
   auto c = Controller::Create(TestConfig(), nullptr);
   EXPECT_TRUE(c.ok()) << c.status();
   double speed = 0;
   for (int i = 0; i <= 40; ++i) {
     const double t = i * 0.05;
-    (*c)->OnResult(result_at(t), At(t));
+    v1::FrameResult r = FarDiver(t);
+    r.MergeFrom(extra);
+    (*c)->OnResult(r, At(t));
     speed = (*c)->Tick(At(t)).speed;
   }
   return speed;
@@ -335,32 +338,23 @@ double SpeedAfterTwoSeconds(v1::FrameResult (*result_at)(double)) {
 
 TEST(ControllerTest, HoldsItsDistanceOnlyWhileTheDiverSigns) {
   ASSERT_TRUE(TestConfig().servo().hold_distance_while_signing());
-  EXPECT_GT(SpeedAfterTwoSeconds(FarDiver), 0.5);
+  EXPECT_GT(SpeedAfterTwoSeconds(v1::FrameResult()), 0.5);
   // Hands alone, as the recognizer reports them on a swimming diver: the
   // robot keeps up.
-  EXPECT_GT(SpeedAfterTwoSeconds([](double t) {
-              v1::FrameResult r = FarDiver(t);
-              r.add_hands()->set_confidence(0.4f);
-              r.add_hands()->set_confidence(0.3f);
-              r.mutable_decoder()->mutable_held_token()->set_name("FOLLOW");
-              r.mutable_decoder()->set_held_token_valid(false);
-              return r;
-            }),
-            0.5);
+  v1::FrameResult hands;
+  hands.add_hands()->set_confidence(0.4f);
+  hands.add_hands()->set_confidence(0.3f);
+  hands.mutable_decoder()->mutable_held_token()->set_name("FOLLOW");
+  hands.mutable_decoder()->set_held_token_valid(false);
+  EXPECT_GT(SpeedAfterTwoSeconds(hands), 0.5);
   // A token the decoder can take, or a half-signed instruction: it stops.
-  EXPECT_EQ(SpeedAfterTwoSeconds([](double t) {
-              v1::FrameResult r = FarDiver(t);
-              r.mutable_decoder()->mutable_held_token()->set_name("STOP");
-              r.mutable_decoder()->set_held_token_valid(true);
-              return r;
-            }),
-            0);
-  EXPECT_EQ(SpeedAfterTwoSeconds([](double t) {
-              v1::FrameResult r = FarDiver(t);
-              r.mutable_decoder()->add_accepted_tokens()->set_name("STOP");
-              return r;
-            }),
-            0);
+  v1::FrameResult held;
+  held.mutable_decoder()->mutable_held_token()->set_name("STOP");
+  held.mutable_decoder()->set_held_token_valid(true);
+  EXPECT_EQ(SpeedAfterTwoSeconds(held), 0);
+  v1::FrameResult half_signed;
+  half_signed.mutable_decoder()->add_accepted_tokens()->set_name("STOP");
+  EXPECT_EQ(SpeedAfterTwoSeconds(half_signed), 0);
 }
 
 TEST(ControllerTest, RefusesAConfigThatCannotWorkNamingTheField) {
