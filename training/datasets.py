@@ -151,9 +151,10 @@ def read_served_hands(results_jsonl: str, min_iou: float = SERVED_MIN_IOU,
                 for hand in row["result"].get("hands", []):
                     b = hand["box"]  # Proto JSON leaves out a zero edge.
                     found = tuple(float(b.get(k, 0)) for k in ("x_min", "y_min", "x_max", "y_max"))
-                    best = max(labels, key=lambda lb: iou(found, lb[1]), default=None)
-                    if best is not None and iou(found, best[1]) >= min_iou:
-                        boxes.append(Box(str(best[0]), *found))
+                    best = max(((iou(found, box), gesture) for gesture, box in labels),
+                               key=lambda overlap: overlap[0], default=None)
+                    if best is not None and best[0] >= min_iou:
+                        boxes.append(Box(str(best[1]), *found))
             except (KeyError, IndexError, TypeError, ValueError, OSError) as e:
                 raise LabelError(f"{results_jsonl}:{line_no}: {e!r}") from e
             samples.append(Sample(os.path.join(episode, truth["image"]), 0, 0, boxes))
