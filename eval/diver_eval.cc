@@ -107,6 +107,10 @@ void PrintTable(
   row("Mean IoU (all labelled)", [](const DetectionCounts& c) {
     return absl::StrFormat("%.3f", c.mean_iou_all());
   });
+  row("Apparent size / label's (positive, geometric mean)",
+      [](const DetectionCounts& c) {
+        return absl::StrFormat("%.3f", c.size_ratio_positive());
+      });
   row("False alarms (diver-free frames)", [](const DetectionCounts& c) {
     return absl::StrFormat("%d / %d (%.2f %%)", c.false_alarms, c.diver_free,
                            c.false_alarm_pct());

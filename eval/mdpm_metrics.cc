@@ -2,6 +2,8 @@
 
 #include "eval/mdpm_metrics.h"
 
+#include <cmath>
+
 namespace diverlink::eval {
 namespace {
 
@@ -66,6 +68,9 @@ Outcome DetectionCounts::Add(const std::optional<cv::Rect>& detection,
       ++positive;
       iou_sum_positive += iou;
       iou_sum_all += iou;
+      log_size_ratio_sum_positive +=
+          0.5 *
+          std::log(detection->area() / static_cast<double>(label->area()));
       break;
     }
     case Outcome::kMissed:
@@ -94,6 +99,7 @@ DetectionCounts& DetectionCounts::operator+=(const DetectionCounts& other) {
   false_alarms += other.false_alarms;
   iou_sum_positive += other.iou_sum_positive;
   iou_sum_all += other.iou_sum_all;
+  log_size_ratio_sum_positive += other.log_size_ratio_sum_positive;
   return *this;
 }
 
@@ -112,6 +118,11 @@ double DetectionCounts::mean_iou_positive() const {
 }
 double DetectionCounts::mean_iou_all() const {
   return labelled() > 0 ? iou_sum_all / static_cast<double>(labelled()) : 0;
+}
+double DetectionCounts::size_ratio_positive() const {
+  return positive > 0 ? std::exp(log_size_ratio_sum_positive /
+                                 static_cast<double>(positive))
+                      : 1;
 }
 
 }  // namespace diverlink::eval

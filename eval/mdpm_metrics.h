@@ -65,6 +65,10 @@ struct DetectionCounts {
   int64_t false_alarms = 0;     // Of those, frames with a box reported.
   double iou_sum_positive = 0;  // IoU summed over positive frames.
   double iou_sum_all = 0;       // Over all labelled frames (0 for missed ones).
+  // log(sqrt(box area / label area)) summed over positive frames: a box
+  // that overlaps well can still be too small, which a servo holding the
+  // diver's apparent size then turns into a robot too close.
+  double log_size_ratio_sum_positive = 0;
 
   // Classifies one frame and counts it; returns its outcome.
   Outcome Add(const std::optional<cv::Rect>& detection,
@@ -82,6 +86,10 @@ struct DetectionCounts {
   // Mean IoU over positive frames, and over all labelled frames.
   double mean_iou_positive() const;
   double mean_iou_all() const;
+  // Geometric mean over positive frames of the box's apparent size against
+  // the label's, sqrt(area / label area): below 1, boxes smaller than the
+  // labels (1 when there are no positive frames).
+  double size_ratio_positive() const;
 };
 
 }  // namespace diverlink::eval

@@ -137,6 +137,9 @@ TEST(DetectionCountsTest, CountsPercentagesAndMeanIou) {
   EXPECT_DOUBLE_EQ(c.false_alarm_pct(), 50.0);
   EXPECT_DOUBLE_EQ(c.mean_iou_positive(), (1.0 + 0.25) / 2);
   EXPECT_DOUBLE_EQ(c.mean_iou_all(), (1.0 + 0.25) / 4);
+  // Apparent sizes 1 and 0.5 of the label's: geometric mean sqrt(0.5); the
+  // wrong box, a tenth of the label's, is not in it.
+  EXPECT_DOUBLE_EQ(c.size_ratio_positive(), std::sqrt(0.5));
 }
 
 TEST(DetectionCountsTest, EmptyCountsGiveZeroNotNan) {
@@ -146,6 +149,7 @@ TEST(DetectionCountsTest, EmptyCountsGiveZeroNotNan) {
   EXPECT_DOUBLE_EQ(c.false_alarm_pct(), 0.0);
   EXPECT_DOUBLE_EQ(c.mean_iou_positive(), 0.0);
   EXPECT_DOUBLE_EQ(c.mean_iou_all(), 0.0);
+  EXPECT_DOUBLE_EQ(c.size_ratio_positive(), 1.0);
 }
 
 TEST(DetectionCountsTest, SumsAdd) {
@@ -155,13 +159,16 @@ TEST(DetectionCountsTest, SumsAdd) {
   a.Add(std::nullopt, std::nullopt);
   b.Add(std::nullopt, diver);
   b.Add(diver, std::nullopt);
+  b.Add(cv::Rect(0, 0, 20, 20),
+        diver);  // Positive by IoU 0.25, twice the size.
   a += b;
-  EXPECT_EQ(a.positive, 1);
+  EXPECT_EQ(a.positive, 2);
   EXPECT_EQ(a.missed, 1);
   EXPECT_EQ(a.wrong, 0);
   EXPECT_EQ(a.diver_free, 2);
   EXPECT_EQ(a.false_alarms, 1);
-  EXPECT_DOUBLE_EQ(a.mean_iou_all(), 0.5);
+  EXPECT_DOUBLE_EQ(a.mean_iou_all(), (1.0 + 0.25) / 3);
+  EXPECT_DOUBLE_EQ(a.size_ratio_positive(), std::sqrt(2.0));
 }
 
 TEST(KeyBoxesTest, ParsesAndInterpolatesLinearly) {
