@@ -132,8 +132,11 @@ void BoxTracker::Predict(Filter& f, absl::Time time) const {
 
 void BoxTracker::Correct(Filter& f, const cv::Rect2f& box) const {
   const Measurement z(box.x, box.y, box.x + box.width, box.y + box.height);
-  const double r =
-      Square(params_.measurement_noise * Size(box.width, box.height));
+  // The noise scales with the track's predicted size, not the detection's:
+  // scaled by each detection's own size, the small boxes of a kick cycle
+  // counted for more than the large ones and the track shrank.
+  const double r = Square(params_.measurement_noise *
+                          Size(f.x(2) - f.x(0), f.x(3) - f.x(1)));
   const MeasurementCovariance s =
       f.p.topLeftCorner<4, 4>() + r * MeasurementCovariance::Identity();
   // K = P H' S^-1 with H = [I 0]; P and S are symmetric.

@@ -120,6 +120,31 @@ TEST(BoxTrackerTest, FollowsAChangeOfVelocity) {
   EXPECT_LT(EdgeError(out[0].box, truth(49)), 2);
 }
 
+// A kicking diver: the detected box's height swings by +-50 % at 1.5 Hz
+// around a fixed centre. The tracked box must keep the detections' mean
+// apparent size, sqrt(area), which the pilot holds at its target. With the
+// measurement noise scaled by each detection's own size, the small boxes
+// of a kick counted for more than the large ones and the track came out
+// 5 % small (the closed loop's robot too close, docs/pilot.md); the
+// filter's smoothing alone leaves it about 2 % large.
+TEST(BoxTrackerTest, ASwingingBoxKeepsItsMeanSize) {
+  BoxTracker tracker{BoxTrackerParams()};
+  double tracked_size = 0, detected_size = 0;
+  for (int f = 0; f < 100; ++f) {
+    const double t = f * 0.1;
+    const float h =
+        static_cast<float>(160 * (1 + 0.5 * std::sin(2 * M_PI * 1.5 * t)));
+    const cv::Rect2f seen(280, 240 - h / 2, 80, h);
+    const std::vector<Track> out =
+        tracker.Update({Det(seen)}, AtMs(100 * f), kImage);
+    if (f < 40) continue;  // Past the start, when the filter settles.
+    ASSERT_THAT(out, SizeIs(1)) << f;
+    tracked_size += std::sqrt(out[0].box.area());
+    detected_size += std::sqrt(seen.area());
+  }
+  EXPECT_NEAR(tracked_size / detected_size, 1.0, 0.03);
+}
+
 TEST(BoxTrackerTest, AFlickeringDetectionIsNeverConfirmed) {
   BoxTracker tracker{BoxTrackerParams()};  // min_hits 3, on consecutive frames
   const cv::Rect2f box(200, 150, 80, 120);
