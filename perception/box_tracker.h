@@ -28,8 +28,10 @@
 namespace diverlink::perception {
 
 // Noises are in box sizes, a box's size being sqrt(width * height) in
-// pixels: a detector's jitter and a diver's apparent motion both scale with
-// how large the diver looks, whatever the camera's resolution.
+// pixels of the track's own (predicted) box: a detector's jitter and a
+// diver's apparent motion both scale with how large the diver looks,
+// whatever the camera's resolution. Never the detection's size: that would
+// trust a kick's small boxes more than its large ones and shrink the track.
 struct BoxTrackerParams {
   // Process noise: how fast an edge's velocity may wander, in box sizes
   // per second per sqrt(second) (continuous white-noise acceleration, so
