@@ -22,6 +22,23 @@ std::string Resolve(const std::filesystem::path& dir, const std::string& path) {
   return file.string();
 }
 
+// The fields `config` sets, over `options.box_tracker`.
+void ApplyBoxTracker(const BoxTrackerConfig& config, ServerOptions& options) {
+  perception::BoxTrackerParams& p = options.box_tracker;
+  if (config.has_process_noise()) p.process_noise = config.process_noise();
+  if (config.has_measurement_noise())
+    p.measurement_noise = config.measurement_noise();
+  if (config.has_initial_velocity_noise())
+    p.initial_velocity_noise = config.initial_velocity_noise();
+  if (config.has_iou_gate()) p.iou_gate = config.iou_gate();
+  if (config.has_max_coast()) p.max_coast = FromProto(config.max_coast());
+  if (config.has_min_hits()) p.min_hits = static_cast<int>(config.min_hits());
+  if (config.has_min_start_confidence())
+    p.min_start_confidence = config.min_start_confidence();
+  if (config.has_max_tracks())
+    p.max_tracks = static_cast<int>(config.max_tracks());
+}
+
 }  // namespace
 
 absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
@@ -98,6 +115,7 @@ absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
     options.gesture_vote_frames =
         static_cast<int>(config.gesture_vote_frames());
   }
+  if (config.has_box_tracker()) ApplyBoxTracker(config.box_tracker(), options);
   if (config.has_gesture_detector())
     options.gesture_detector = Resolve(dir, config.gesture_detector());
   if (config.has_tls()) {
@@ -175,6 +193,9 @@ absl::Status ValidateOptions(const ServerOptions& o) {
         "gesture_vote_frames: must be 0 (each recognizer's own) to ",
         perception::GestureVote::kMaxWindowFrames));
   }
+  if (absl::Status s = perception::ValidateBoxTrackerParams(o.box_tracker);
+      !s.ok())
+    return bad(s.message());
   if (o.tls_cert_file.empty() != o.tls_key_file.empty())
     return bad("tls: needs both cert_file and key_file");
   if (!o.tls_client_ca_file.empty() && o.tls_cert_file.empty())

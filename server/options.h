@@ -12,6 +12,7 @@
 
 #include "absl/status/status.h"
 #include "absl/time/time.h"
+#include "perception/box_tracker.h"
 #include "perception/gesture_vote.h"
 
 namespace diverlink::server {
@@ -53,6 +54,7 @@ struct ServerOptions {
   // models/gesture-detector.
   std::string gesture_detector;
   int gesture_vote_frames = 0;  // 0: each recognizer's own (session.h).
+  perception::BoxTrackerParams box_tracker;
   // TLS for TCP addresses: PEM files; no cert: plaintext. A client CA file
   // asks every client for a certificate it signed (mTLS).
   std::string tls_cert_file;

@@ -142,6 +142,7 @@ absl::StatusOr<SessionDefaults> LoadSessionDefaults(
   d.decoder.hold_frames = options.hold_frames;
   d.decoder.abandon_timeout = options.abandon_timeout;
   d.gesture_vote_frames = options.gesture_vote_frames;
+  d.box_tracker = options.box_tracker;
   d.max_frame_bytes = options.max_frame_bytes;
   d.image_limits.max_width = options.max_image_width;
   d.image_limits.max_height = options.max_image_height;

@@ -57,6 +57,17 @@ TEST(OptionsTest, ShippedExampleConfigHoldsTheBuiltInDefaults) {
   EXPECT_EQ(from_file.metrics_listen, defaults.metrics_listen);
   EXPECT_EQ(from_file.log_format, defaults.log_format);
   EXPECT_EQ(from_file.marker_deck, defaults.marker_deck);
+  const perception::BoxTrackerParams& tracker = from_file.box_tracker;
+  EXPECT_EQ(tracker.process_noise, defaults.box_tracker.process_noise);
+  EXPECT_EQ(tracker.measurement_noise, defaults.box_tracker.measurement_noise);
+  EXPECT_EQ(tracker.initial_velocity_noise,
+            defaults.box_tracker.initial_velocity_noise);
+  EXPECT_EQ(tracker.iou_gate, defaults.box_tracker.iou_gate);
+  EXPECT_EQ(tracker.max_coast, defaults.box_tracker.max_coast);
+  EXPECT_EQ(tracker.min_hits, defaults.box_tracker.min_hits);
+  EXPECT_EQ(tracker.min_start_confidence,
+            defaults.box_tracker.min_start_confidence);
+  EXPECT_EQ(tracker.max_tracks, defaults.box_tracker.max_tracks);
   EXPECT_TRUE(from_file.grammars.empty());
 }
 
@@ -74,6 +85,24 @@ TEST(OptionsTest, ConfigOverridesOnlyWhatItSetsAndResolvesGrammarPaths) {
   EXPECT_EQ(options.grammars[0].name, "lab");
   EXPECT_EQ(options.grammars[0].path,
             path.substr(0, path.rfind('/')) + "/lab.textproto");
+}
+
+TEST(OptionsTest, TheBoxTrackerTakesWhatTheFileSetsAndKeepsTheRest) {
+  ServerOptions options;
+  ASSERT_TRUE(ApplyConfigFile(ConfigFile("box_tracker {\n"
+                                         "  measurement_noise: 0.1\n"
+                                         "  max_coast { seconds: 2 }\n"
+                                         "  min_hits: 2\n"
+                                         "}\n"),
+                              options)
+                  .ok());
+  const perception::BoxTrackerParams defaults;
+  EXPECT_EQ(options.box_tracker.measurement_noise, 0.1f);
+  EXPECT_EQ(options.box_tracker.max_coast, absl::Seconds(2));
+  EXPECT_EQ(options.box_tracker.min_hits, 2);
+  EXPECT_EQ(options.box_tracker.process_noise, defaults.process_noise);
+  EXPECT_EQ(options.box_tracker.iou_gate, defaults.iou_gate);
+  EXPECT_EQ(options.box_tracker.max_tracks, defaults.max_tracks);
 }
 
 TEST(OptionsTest, ModelPathsAreRelativeToTheConfigFile) {
@@ -126,6 +155,16 @@ TEST(OptionsTest, BadValuesAreNamedWithTheFile) {
               HasSubstr("setting gesture_vote_frames: must be 0 (each "
                         "recognizer's own) to 30"));
   EXPECT_EQ(options.gesture_vote_frames, ServerOptions().gesture_vote_frames);
+
+  s = ApplyConfigFile(ConfigFile("box_tracker { iou_gate: 1 }\n"), options);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(s.message()),
+              HasSubstr("c.textproto: setting box_tracker: iou_gate must be "
+                        "in [0, 1)"));
+  EXPECT_EQ(options.box_tracker.iou_gate, ServerOptions().box_tracker.iou_gate);
+  s = ApplyConfigFile(ConfigFile("box_tracker { min_hits: 0 }\n"), options);
+  EXPECT_THAT(std::string(s.message()),
+              HasSubstr("setting box_tracker: min_hits must be 1-100"));
 
   EXPECT_EQ(ApplyConfigFile("/nonexistent.textproto", options).code(),
             absl::StatusCode::kNotFound);
