@@ -159,8 +159,8 @@ TEST(DetectionCountsTest, SumsAdd) {
   a.Add(std::nullopt, std::nullopt);
   b.Add(std::nullopt, diver);
   b.Add(diver, std::nullopt);
-  b.Add(cv::Rect(0, 0, 20, 20),
-        diver);  // Positive by IoU 0.25, twice the size.
+  // Positive by IoU 0.25, twice the size.
+  b.Add(cv::Rect(0, 0, 20, 20), diver);
   a += b;
   EXPECT_EQ(a.positive, 2);
   EXPECT_EQ(a.missed, 1);
