@@ -58,7 +58,8 @@ target_link_libraries(diverlink_test_grpc_proto PUBLIC diverlink_health_proto)
 add_library(diverlink_test_support STATIC server_process.cc)
 target_include_directories(diverlink_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(diverlink_test_support PRIVATE DIVERLINK_BINARY_DIR="${PROJECT_BINARY_DIR}")
-target_link_libraries(diverlink_test_support PUBLIC absl::statusor absl::time PRIVATE absl::strings diverlink_warnings)
+target_link_libraries(diverlink_test_support PUBLIC absl::statusor absl::time PRIVATE absl::strings absl::synchronization diverlink_warnings)
+diverlink_test(server_process_test server_process_test.cc diverlink_test_support absl::strings)
 
 # The gesture detector tests borrow training_test's SSD layout example.
 diverlink_test(server_integration_test server_integration_test.cc
@@ -92,7 +93,7 @@ set_tests_properties(e2e_test PROPERTIES TIMEOUT ${e2e_timeout})
 diverlink_test(options_test options_test.cc diverlink_server diverlink_test_support)
 
 # The synthetic world.
-diverlink_test(sim_renderer_test sim_renderer_test.cc diverlink_sim absl::strings)
+diverlink_test(sim_renderer_test sim_renderer_test.cc diverlink_sim diverlink_test_support absl::strings)
 add_dependencies(sim_renderer_test diverlink-synth)
 diverlink_test(sim_hand_test sim_hand_test.cc diverlink_sim)
 diverlink_test(sim_texture_test sim_texture_test.cc diverlink_sim)

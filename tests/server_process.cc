@@ -14,6 +14,7 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
 #include "absl/time/clock.h"
 
 namespace diverlink::testing {
@@ -60,6 +61,34 @@ int WaitForExit(pid_t pid, absl::Duration timeout) {
   return -1;
 }
 
+// The folders MakeTempDir made, removed when the program that made them
+// exits: the suites run thousands of servers, and each left its folder in
+// /tmp. A forked child that exits normally removes none of them.
+class TempDirRegistry {
+ public:
+  ~TempDirRegistry() {
+    if (getpid() != owner_) return;
+    std::error_code ignored;
+    for (const std::string& dir : dirs_)
+      std::filesystem::remove_all(dir, ignored);
+  }
+
+  void Add(std::string dir) {
+    absl::MutexLock lock(&mutex_);
+    dirs_.push_back(std::move(dir));
+  }
+
+ private:
+  const pid_t owner_ = getpid();
+  absl::Mutex mutex_;
+  std::vector<std::string> dirs_;
+};
+
+TempDirRegistry& TempDirs() {
+  static TempDirRegistry registry;
+  return registry;
+}
+
 }  // namespace
 
 std::string DiverlinkdPath() {
@@ -70,7 +99,9 @@ std::string MakeTempDir() {
   const char* base = std::getenv("TEST_TMPDIR");
   std::string pattern =
       absl::StrCat(base ? base : "/tmp", "/diverlink-test-XXXXXX");
-  return mkdtemp(pattern.data()) ? pattern : std::string();
+  if (mkdtemp(pattern.data()) == nullptr) return std::string();
+  TempDirs().Add(pattern);
+  return pattern;
 }
 
 absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Start(

@@ -21,7 +21,8 @@ namespace diverlink::testing {
 // Path of the diverlinkd built beside the tests.
 std::string DiverlinkdPath();
 
-// A fresh empty folder under the test temp dir.
+// A fresh empty folder under $TEST_TMPDIR (default /tmp), removed with
+// what it holds when the program exits.
 std::string MakeTempDir();
 
 class ServerProcess {

@@ -24,6 +24,7 @@
 #include "sim/dataset.h"
 #include "sim/renderer.h"
 #include "sim/simulation.h"
+#include "tests/server_process.h"
 
 namespace diverlink::sim {
 namespace {
@@ -311,8 +312,7 @@ TEST(SimScenarioTest, ShippedScenariosLoadAndBadFilesNameTheirLine) {
     ASSERT_TRUE(s.ok()) << s.status();
     EXPECT_TRUE(Simulation::Create(*s).ok()) << entry.path();
   }
-  const std::string path =
-      std::filesystem::temp_directory_path() / "bad-scenario.textproto";
+  const std::string path = testing::MakeTempDir() + "/bad-scenario.textproto";
   std::ofstream(path) << "preset: \"pool\"\nswimer { }\n";
   auto bad = Simulation::LoadScenario(path);
   EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
@@ -378,9 +378,7 @@ TEST(SimDatasetTest, RandomInstructionsAreWellFormedAndShowEveryGesture) {
 }
 
 TEST(SimCliTest, RenderWritesFramesAndOneTruthLineEach) {
-  const std::string out =
-      std::filesystem::temp_directory_path() / "diverlink-synth-test";
-  std::filesystem::remove_all(out);
+  const std::string out = testing::MakeTempDir() + "/frames";
   const std::string command =
       std::string(DIVERLINK_BINARY_DIR) +
       "/sim/diverlink-synth render --scenario=" + DIVERLINK_SOURCE_DIR +
