@@ -1078,6 +1078,54 @@ TEST_F(ServerTest, DefaultSessionDetectsAndTracksASyntheticDiver) {
   EXPECT_EQ(track_ids.size(), 1u) << "one diver, one track";
 }
 
+// How many of the first `frames` frames of PoolSigner come back with a
+// tracked diver, streamed through a default session of `stub`'s server.
+int FramesWithATrackedDiver(v1::DiverLink::Stub& stub, int frames) {
+  auto simulation = sim::Simulation::Create(PoolSigner(frames));
+  EXPECT_TRUE(simulation.ok()) << simulation.status();
+  if (!simulation.ok()) return -1;
+  sim::Renderer renderer(simulation->intrinsics(), simulation->environment());
+  v1::OpenSession open;
+  open.set_session_id("tracked-diver");
+  auto stream = SessionStream::Open(stub, open, absl::Seconds(60));
+  EXPECT_TRUE(stream.ok()) << stream.status();
+  if (!stream.ok()) return -1;
+  int tracked = 0;
+  for (int f = 0; f < frames; ++f) {
+    auto r = (*stream)->Send(
+        JpegFrame(renderer.Render(simulation->At(f), f, nullptr), f));
+    EXPECT_TRUE(r.ok()) << r.status();
+    if (!r.ok()) return -1;
+    for (const v1::DiverDetection& d : r->divers()) {
+      if (d.object_class() == v1::DiverDetection::DIVER) {
+        ++tracked;
+        break;
+      }
+    }
+  }
+  return tracked;
+}
+
+// The server's box_tracker setting reaches its sessions' trackers: a track
+// that needs more detections than the stream has frames is never
+// confirmed, where the default (3) confirms one on the third frame.
+TEST_F(ServerTest, TheBoxTrackerSettingReachesEverySession) {
+  constexpr int kFrames = 8;
+  EXPECT_GE(FramesWithATrackedDiver(*stub_, kFrames), kFrames - 3)
+      << "the default server";
+
+  const std::string config = testing::MakeTempDir() + "/diverlinkd.textproto";
+  WriteFile(config,
+            absl::StrCat("box_tracker { min_hits: ", kFrames + 1, " }\n"));
+  auto server = testing::ServerProcess::Start({"--config=" + config});
+  ASSERT_TRUE(server.ok()) << server.status();
+  auto stub = v1::DiverLink::NewStub(grpc::CreateChannel(
+      (*server)->address(), grpc::InsecureChannelCredentials()));
+  EXPECT_EQ(FramesWithATrackedDiver(*stub, kFrames), 0)
+      << "min_hits " << kFrames + 1;
+  EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
+}
+
 // A diver 2 m away in the pool signing gestures.md's first instruction,
 // streamed as JPEG through the default session: the gesture detector
 // reports the hands on the diver's hands with their sides, and the decoder
