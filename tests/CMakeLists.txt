@@ -146,7 +146,7 @@ add_dependencies(pilot_closed_loop_test diverlinkd)
 # run of it; bad input fails alone and by name; its results file and
 # progress text.
 diverlink_test(batch_test batch_test.cc diverlink_batch diverlink_results_log diverlink_test_support
-               absl::strings absl::str_format gRPC::grpc++)
+               absl::strings absl::str_format absl::synchronization gRPC::grpc++)
 add_dependencies(batch_test diverlinkd diverlink-pilot diverlink-batch diverlink-synth)
 
 diverlink_test(mutex_test mutex_test.cc diverlink_common)

@@ -4,7 +4,8 @@
 // sim dive re-processed gives the results the pilot got when it played the
 // same video live, frame by frame, with its progress in 10 % steps; bad
 // input (a missing recording, an empty folder, an unwritable --out, an
-// unreachable server, too many frames in flight) is named and fails alone.
+// unreachable server, too many frames in flight) is named and fails alone;
+// closing a session left by an earlier run carries its routing header.
 // Also its parts: the results file's lines, the progress text, session ids
 // and recording names.
 
@@ -18,8 +19,10 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
+#include "absl/synchronization/mutex.h"
 #include "client/batch/progress.h"
 #include "client/results_log.h"
+#include "client/session_stream.h"
 #include "diverlink/v1/diverlink.grpc.pb.h"
 #include "gmock/gmock.h"
 #include "google/protobuf/util/message_differencer.h"
@@ -291,6 +294,79 @@ TEST(BatchTest, AnUnreachableServerIsNamed) {
       BatchWithoutAServer(testing::MakeTempDir() + "/out.jsonl");
   EXPECT_EQ(batch.exit_code, 2) << batch.log;
   EXPECT_THAT(batch.log, HasSubstr("cannot reach diverlinkd at 127.0.0.1:1"));
+}
+
+// A DiverLink service that resumes every session it is asked to open, as
+// a server holding an earlier run's session does, and records the routing
+// header of each CloseSession: what a front proxy hashes to pick the
+// replica that holds the session.
+class ResumingService final : public v1::DiverLink::Service {
+ public:
+  grpc::Status StreamSession(
+      grpc::ServerContext*,
+      grpc::ServerReaderWriter<v1::StreamSessionResponse,
+                               v1::StreamSessionRequest>* stream) override {
+    v1::StreamSessionRequest request;
+    if (!stream->Read(&request)) return grpc::Status::OK;
+    v1::StreamSessionResponse response;
+    response.mutable_opened()->set_resumed(true);
+    stream->Write(response);
+    while (stream->Read(&request)) {
+    }
+    return grpc::Status::OK;
+  }
+
+  grpc::Status CloseSession(grpc::ServerContext* context,
+                            const v1::CloseSessionRequest* request,
+                            google::protobuf::Empty*) override {
+    const auto header =
+        context->client_metadata().find(client::kSessionIdHeader);
+    absl::MutexLock lock(&mutex_);
+    closes_.push_back(
+        {request->name(),
+         header == context->client_metadata().end()
+             ? "(none)"
+             : std::string(header->second.data(), header->second.size())});
+    return grpc::Status::OK;
+  }
+
+  // (name, routing header) of each CloseSession, in order.
+  std::vector<std::pair<std::string, std::string>> closes() {
+    absl::MutexLock lock(&mutex_);
+    return closes_;
+  }
+
+ private:
+  absl::Mutex mutex_;
+  std::vector<std::pair<std::string, std::string>> closes_;
+};
+
+// A session left by an earlier run is closed before the batch opens its
+// own, and the close carries the session's routing header, as every
+// session-scoped call must: behind Envoy, a close without it lands on a
+// random replica, which does not hold the session.
+TEST(BatchTest, ClosingAnEarlierRunsSessionIsRoutedToItsReplica) {
+  const std::string video = RenderedVideo(2);
+  ResumingService service;
+  int port = 0;
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(),
+                           &port);
+  builder.RegisterService(&service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  ASSERT_NE(server, nullptr);
+  const std::string out = testing::MakeTempDir() + "/out.jsonl";
+  const testing::ExitResult batch = testing::RunToExit(
+      kBatch,
+      {absl::StrCat("--server=127.0.0.1:", port), "--out=" + out, video},
+      absl::Seconds(60));
+  server->Shutdown();
+  // The fake resumes the reopened session too, so the run fails, saying so.
+  EXPECT_EQ(batch.exit_code, 1) << batch.log;
+  EXPECT_THAT(batch.log, HasSubstr("keeps resuming an earlier session"));
+  const std::string id = batch::SessionIdFor("batch", "file:" + video, 1);
+  EXPECT_THAT(service.closes(),
+              ::testing::ElementsAre(std::pair("sessions/" + id, id)));
 }
 
 // A window wider than the server's queue (1 by default) makes it drop

@@ -31,6 +31,9 @@ absl::Status CloseSession(v1::DiverLink::Stub& stub, const std::string& id) {
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() +
                        std::chrono::seconds(10));
+  // Behind a front proxy, the replica holding the session is the one that
+  // can close it.
+  client::RouteToSession(context, id);
   v1::CloseSessionRequest request;
   request.set_name("sessions/" + id);
   google::protobuf::Empty empty;
