@@ -43,8 +43,8 @@
 #include "sim/dataset.h"
 
 ABSL_FLAG(std::string, split, "",
-          "mdpm: synthetic seeds from this split: val (tuning) or test "
-          "(reserved for final numbers).");
+          "mdpm, diver, gestures, markers: synthetic seeds from this split: "
+          "val (tuning) or test (reserved for final numbers).");
 ABSL_FLAG(int, episodes_per_case, 8,
           "mdpm: episodes per case and per negative kind.");
 ABSL_FLAG(int, frames, 0,
@@ -58,7 +58,8 @@ ABSL_FLAG(bool, compare, false,
 ABSL_FLAG(std::string, model, "models/diver-compact/model.textproto",
           "diver: the detector's model description (detector_model.proto).");
 ABSL_FLAG(int, episodes, 40,
-          "diver: episodes of each kind (swimmer, signer, diver-free).");
+          "diver: episodes of each kind (swimmer, signer, diver-free); "
+          "gestures: signer episodes.");
 ABSL_FLAG(std::string, real, "",
           "Run on the real frames in this folder instead of the sim (read in "
           "place; skipped when absent). mdpm, diver: the pool-diver folder; "
