@@ -304,8 +304,14 @@ void MdpmTracker::Reset() {
 
 void MdpmTracker::Configure(cv::Size frame) {
   frame_size_ = frame;
-  window_ = std::max(4, static_cast<int>(std::lround(params_.window_px *
-                                                     frame.width / 640.0)));
+  // Scaled by the larger of the two sides' ratios to 640x480, so that no
+  // frame shape makes more windows than 640x480 does: at most (640 / 4) x
+  // (480 / 4) = 19,200 for the smallest window_px, which Entry's 16-bit
+  // window index holds (a 160x4096 frame scaled by its width alone made
+  // 40,960, whose indices wrapped).
+  const double scale = std::max(frame.width / 640.0, frame.height / 480.0);
+  window_ =
+      std::max(4, static_cast<int>(std::lround(params_.window_px * scale)));
   grid_ = cv::Size(std::max(1, frame.width / window_),
                    std::max(1, frame.height / window_));
   centres_.clear();

@@ -68,8 +68,8 @@ struct HsvRange {
 absl::StatusOr<HsvRange> FlipperColourPreset(absl::string_view name);
 
 struct MdpmParams {
-  // Window side in pixels at 640 pixels of image width; scaled with the
-  // width (30 at 640x480, as in the paper).
+  // Window side in pixels at 640x480 (30, as in the paper); scaled with
+  // the frame by the larger of width / 640 and height / 480.
   int window_px = 30;
   // Slide size T: frames per trajectory.
   int slide_frames = 15;

@@ -362,5 +362,24 @@ TEST(MdpmTest, FrameSizeChangeRestartsTheSlide) {
   EXPECT_EQ(tracker.grid(), cv::Size(21, 16));
 }
 
+// A frame far taller than 4:3 (a client may send any shape up to the
+// server's 4096 x 4096) gets no more windows than 640x480 does: scaled by
+// its width alone, 160x4096 with 10 px windows made 40,960, past the 16-bit
+// window index, and a trajectory through the bottom fifth read outside the
+// search's table.
+TEST(MdpmTest, ATallFrameGetsNoMoreWindowsThan640x480) {
+  MdpmParams params;
+  params.window_px = 10;
+  MdpmTracker tracker{params};
+  for (int f = 0; f < 20; ++f) {
+    cv::Mat tall(4096, 160, CV_8UC3, cv::Scalar(160, 150, 140));
+    const double level = 40 + 25 * std::sin(2 * M_PI * 1.5 * f / 10);
+    tall.rowRange(3600, 4000).setTo(cv::Scalar::all(level));
+    tracker.Process(tall, absl::FromUnixMillis(f * 100));
+  }
+  EXPECT_LE(tracker.grid().area(), (640 / 10) * (480 / 10));
+  EXPECT_GE(tracker.grid().area(), 1);
+}
+
 }  // namespace
 }  // namespace diverlink::perception
