@@ -98,6 +98,18 @@ absl::StatusOr<std::shared_ptr<const MarkerCardDeck>> MarkerCardDeck::Create(
       return absl::InvalidArgumentError(absl::StrCat(
           "card ", i, " (id ", card.id(), "): shows neither pair nor gesture"));
     }
+    // Text format takes a number for an enum, and proto3 keeps numbers it
+    // has no name for: one would index past the grammar's pair table.
+    for (const auto& [field, gesture] :
+         {std::pair{"gesture", card.gesture()},
+          std::pair{"pair.left", card.pair().left()},
+          std::pair{"pair.right", card.pair().right()}}) {
+      if (!grammar::HandGesture_IsValid(gesture)) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "card ", i, " (id ", card.id(), "): ", field, " ", gesture,
+            " is not one of ZERO-FIVE, LEFT, RIGHT, PIC, OK"));
+      }
+    }
     if (!out->index_.emplace(card.id(), i).second) {
       return absl::InvalidArgumentError(
           absl::StrCat("card ", i, ": id ", card.id(), " is used twice"));

@@ -77,6 +77,9 @@ TEST(MarkerDeckTest, BadDecksAreRefusedByName) {
        "id 3 is used twice"},
       {"card { id: 4 label: \"x\" }", "shows neither pair nor gesture"},
       {"marker_size_m: -0.1", "must be positive"},
+      {"card { id: 1 gesture: 42 }", "card 0 (id 1): gesture 42 is not one of"},
+      {"card { id: 2 pair { left: OK right: 77 } }",
+       "card 0 (id 2): pair.right 77 is not one of"},
   };
   for (const Case& c : cases) {
     const std::string path = testing::MakeTempDir() + "/deck.textproto";
