@@ -20,6 +20,8 @@
 #include "absl/flags/parse.h"
 #include "absl/flags/reflection.h"
 #include "absl/flags/usage.h"
+#include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
@@ -99,21 +101,40 @@ namespace diverlink::server {
 
 // Flags given on the command line; only those override the config file.
 // (This abseil version keeps CommandLineFlag::IsSpecifiedOnCommandLine
-// private.)
+// private.) "--noX" names the boolean flag X.
 absl::flat_hash_set<std::string>& GivenFlags() {
   static auto* given = new absl::flat_hash_set<std::string>();
   return *given;
 }
 
-void RecordGivenFlags(int argc, char** argv) {
+// Flags that a --flagfile or the environment sets never appear in argv,
+// so they would be parsed and then silently not applied: refused instead.
+absl::Status RecordGivenFlags(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     absl::string_view arg = argv[i];
     if (arg == "--") break;
     if (!absl::ConsumePrefix(&arg, "--")) absl::ConsumePrefix(&arg, "-");
     if (arg.size() == absl::string_view(argv[i]).size())
       continue;  // Not a flag.
-    GivenFlags().insert(std::string(arg.substr(0, arg.find('='))));
+    absl::string_view name = arg.substr(0, arg.find('='));
+    if (name == "flagfile" || name == "fromenv" || name == "tryfromenv") {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--", name,
+                       " is not supported: give flags on the command line, "
+                       "or settings in the --config file"));
+    }
+    if (absl::string_view negated = name;
+        absl::FindCommandLineFlag(name) == nullptr &&
+        absl::ConsumePrefix(&negated, "no")) {
+      if (const absl::CommandLineFlag* flag =
+              absl::FindCommandLineFlag(negated);
+          flag != nullptr && flag->IsOfType<bool>()) {
+        name = negated;
+      }
+    }
+    GivenFlags().insert(std::string(name));
   }
+  return absl::OkStatus();
 }
 
 bool Specified(absl::string_view name) {
@@ -219,7 +240,11 @@ int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "diverlinkd: the diverlink perception server.\n"
       "Usage: diverlinkd [--config=FILE] [--listen=ADDR,...] [flags]");
-  diverlink::server::RecordGivenFlags(argc, argv);
+  if (absl::Status s = diverlink::server::RecordGivenFlags(argc, argv);
+      !s.ok()) {
+    std::fprintf(stderr, "diverlinkd: %s\n", std::string(s.message()).c_str());
+    return 2;
+  }
   absl::ParseCommandLine(argc, argv);
   return diverlink::server::RunMain();
 }

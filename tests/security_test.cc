@@ -424,6 +424,26 @@ INSTANTIATE_TEST_SUITE_P(Transports, SecurityTest,
                                       : "MutualTls";
                          });
 
+// A "--noX" flag overrides the config file's X like "--X=false" does: it
+// was taken for a flag named "noX" and dropped, so a config allowing
+// plaintext remote access stayed in force. Flags from a --flagfile would be
+// dropped the same way, so the server refuses the option.
+TEST(SecurityStartTest, ANegatedFlagOverridesTheConfigFile) {
+  const std::string config = testing::MakeTempDir() + "/diverlinkd.textproto";
+  std::ofstream(config) << "allow_insecure_remote: true\n";
+  for (const char* off :
+       {"--noallow_insecure_remote", "--allow_insecure_remote=false"}) {
+    auto r = testing::RunDiverlinkdToExit(
+        {"--config=" + config, "--listen=0.0.0.0:0", off}, absl::Seconds(30));
+    EXPECT_EQ(r.exit_code, 1) << off << ": " << r.log;
+    EXPECT_THAT(r.log, HasSubstr("allow_insecure_remote")) << off;
+  }
+  auto flagfile = testing::RunDiverlinkdToExit(
+      {"--flagfile=" + config, "--listen=127.0.0.1:0"}, absl::Seconds(30));
+  EXPECT_EQ(flagfile.exit_code, 2) << flagfile.log;
+  EXPECT_THAT(flagfile.log, HasSubstr("--flagfile is not supported"));
+}
+
 // Start-up refusals: each names the problem, none repeats a token.
 TEST(SecurityStartTest, UnsafeSettingsStopTheServerBeforeItServes) {
   const std::string dir = testing::MakeTempDir();
