@@ -37,10 +37,21 @@ absl::Status CheckOutputCount(const std::vector<cv::Mat>& outputs, size_t n,
   return absl::OkStatus();
 }
 
+// Whether a detection of `confidence` is kept: never a NaN (a network's
+// overflow), which every `<` comparison would let through.
+bool AboveThreshold(float confidence, float threshold) {
+  return confidence >= threshold;
+}
+
 // A box in input pixels, scaled to the image and clipped to it; nullopt
-// when nothing of it is inside.
+// when nothing of it is inside, or a corner is not a number (std::clamp
+// passes NaN through).
 std::optional<cv::Rect2f> ToImage(float x0, float y0, float x1, float y1,
                                   const OutputDecoding& d) {
+  if (!std::isfinite(x0) || !std::isfinite(y0) || !std::isfinite(x1) ||
+      !std::isfinite(y1)) {
+    return std::nullopt;
+  }
   const float sx = static_cast<float>(d.image.width) / d.input.width;
   const float sy = static_cast<float>(d.image.height) / d.input.height;
   x0 = std::clamp(x0 * sx, 0.0f, static_cast<float>(d.image.width));
@@ -141,7 +152,8 @@ absl::StatusOr<std::vector<ClassDetection>> DecodeClassifyRegress(
     if (best < 0) return found;
     confidence = AnyReported(p.data(), decoding.reported);
   }
-  if (!decoding.reported[best] || confidence < decoding.score_threshold)
+  if (!decoding.reported[best] ||
+      !AboveThreshold(confidence, decoding.score_threshold))
     return found;
   const float* b = boxes + 4 * best;
   const float w = static_cast<float>(decoding.input.width);
@@ -240,7 +252,7 @@ absl::StatusOr<std::vector<ClassDetection>> DecodeSsd(
     const float* b = boxes.ptr<float>() + 4 * i;
     const float* p = scores.ptr<float>() + n * i;
     auto add = [&](int k, float confidence) {
-      if (confidence < decoding.score_threshold) return;
+      if (!AboveThreshold(confidence, decoding.score_threshold)) return;
       if (std::optional<cv::Rect2f> r =
               ToImage(b[0] * w, b[1] * h, b[2] * w, b[3] * h, decoding)) {
         found.push_back({*r, k, confidence});
@@ -279,7 +291,7 @@ absl::StatusOr<std::vector<ClassDetection>> DecodeYolo(
     if (k < 0 || !decoding.reported[k]) continue;
     const float score =
         r[4] * (decoding.any_class ? AnyReported(p, decoding.reported) : p[k]);
-    if (score < decoding.score_threshold) continue;
+    if (!AboveThreshold(score, decoding.score_threshold)) continue;
     if (std::optional<cv::Rect2f> box =
             ToImage(r[0] - r[2] / 2, r[1] - r[3] / 2, r[0] + r[2] / 2,
                     r[1] + r[3] / 2, decoding)) {

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <string>
 
 #include "gmock/gmock.h"
@@ -434,6 +435,30 @@ TEST(DecodeTest, BoxesAreClippedToTheImage) {
   ASSERT_EQ(yolo->size(), 1u);
   EXPECT_FLOAT_EQ((*yolo)[0].box.br().x, 200);
   EXPECT_FLOAT_EQ((*yolo)[0].box.br().y, 100);
+}
+
+// A network that overflows (an fp16 export, a bad input) puts NaN in its
+// outputs: no box with a NaN corner or confidence is reported, and the good
+// ones beside it still are.
+TEST(DecodeTest, NotANumberIsNeverReported) {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  OutputDecoding d = Decoding({false, true});
+  const cv::Mat boxes = Blob({1, 3, 4}, {0.1f, 0.1f, nan, 0.5f,   //
+                                         0.6f, 0.6f, 0.9f, 0.9f,  //
+                                         0.1f, 0.6f, 0.3f, 0.9f});
+  const cv::Mat scores = Blob({1, 3, 2}, {0.1f, 0.9f, 0.1f, nan, 0.2f, 0.8f});
+  auto ssd = DecodeSsd({boxes, scores}, d);
+  ASSERT_TRUE(ssd.ok()) << ssd.status();
+  ASSERT_EQ(ssd->size(), 1u);
+  EXPECT_FLOAT_EQ((*ssd)[0].confidence, 0.8f);
+
+  const cv::Mat rows = Blob({1, 3, 7}, {nan, 25, 20, 10, 0.9f, 0.1f, 0.9f,  //
+                                        50,  25, 20, 10, nan,  0.1f, 0.9f,  //
+                                        20,  10, 8,  8,  0.9f, 0.1f, 0.9f});
+  auto yolo = DecodeYolo({rows}, d);
+  ASSERT_TRUE(yolo.ok()) << yolo.status();
+  ASSERT_EQ(yolo->size(), 1u);
+  EXPECT_NEAR((*yolo)[0].confidence, 0.81f, 1e-6);
 }
 
 // Many classes (e.g. ten gestures and a background): boxes keep their
