@@ -60,12 +60,19 @@ class GrammarBuilder {
     auto grammar = std::shared_ptr<Grammar>(new Grammar());
     grammar->name_ = proto_.name();
     grammar->description_ = proto_.description();
+    if (proto_.name().empty())
+      return Error(Field(proto_, "name"), -1, "grammar needs a name");
+    // A larger unit would overflow the clause's seconds (value up to 999).
+    if (proto_.duration_unit_seconds() >
+        static_cast<uint32_t>(Grammar::kMaxDurationUnitSeconds)) {
+      return Error(Field(proto_, "duration_unit_seconds"), -1,
+                   absl::StrCat("duration_unit_seconds must be at most ",
+                                Grammar::kMaxDurationUnitSeconds, " seconds"));
+    }
     grammar->duration_unit_seconds_ =
         proto_.duration_unit_seconds() == 0
             ? 10
             : static_cast<int>(proto_.duration_unit_seconds());
-    if (proto_.name().empty())
-      return Error(Field(proto_, "name"), -1, "grammar needs a name");
     if (absl::Status s = BuildTokens(*grammar); !s.ok()) return s;
     if (absl::Status s = BuildStates(*grammar); !s.ok()) return s;
     return std::shared_ptr<const Grammar>(std::move(grammar));

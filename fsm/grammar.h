@@ -89,6 +89,9 @@ class Grammar {
 
   const std::string& name() const { return name_; }
   const std::string& description() const { return description_; }
+  // Seconds per unit of a duration's value; a grammar file may set 1 to
+  // kMaxDurationUnitSeconds (0 there means 10).
+  static constexpr int kMaxDurationUnitSeconds = 3600;
   int duration_unit_seconds() const { return duration_unit_seconds_; }
 
   // The token a gesture pair shows, or kNone.

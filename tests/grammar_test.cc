@@ -163,7 +163,12 @@ INSTANTIATE_TEST_SUITE_P(
                    "g.textproto:4:", "either every pair"},
         BadGrammar{"no name", "start: \"S\"\n", "g.textproto",
                    "grammar needs a name"},
-        BadGrammar{"no tokens", kHeader, "g.textproto", "defines no token"}),
+        BadGrammar{"no tokens", kHeader, "g.textproto", "defines no token"},
+        // 3e9 was cast to a negative int: durations came out negative.
+        BadGrammar{"duration unit beyond an hour",
+                   "name: \"g\"\nduration_unit_seconds: 3000000000\n",
+                   "g.textproto:2:",
+                   "duration_unit_seconds must be at most 3600 seconds"}),
     [](const ::testing::TestParamInfo<BadGrammar>& param_info) {
       std::string name = param_info.param.what;
       for (char& c : name) {
