@@ -12,6 +12,17 @@
 #include "absl/strings/str_format.h"
 
 namespace diverlink::server {
+namespace {
+
+// Sessions taken out of the registry, closed when this goes out of scope.
+struct ClosedAtScopeExit {
+  ~ClosedAtScopeExit() {
+    for (const auto& s : sessions) s->Close();
+  }
+  std::vector<std::shared_ptr<Session>> sessions;
+};
+
+}  // namespace
 
 bool IsValidSessionId(const std::string& id) {
   if (id.empty() || id.size() > 128) return false;
@@ -46,9 +57,12 @@ absl::StatusOr<SessionRegistry::Attachment> SessionRegistry::Open(
         "open.session_id: \"", absl::CEscape(open.session_id().substr(0, 140)),
         "\" is not 1-128 characters of [A-Za-z0-9._-]"));
   }
-  std::vector<std::shared_ptr<Session>> freed;
+  // Declared before the lock, so that the sessions this open reaps are
+  // closed, their watchers told, after the lock is released, as Reap does:
+  // merely dropped, a watcher holding one would wait on it forever.
+  ClosedAtScopeExit freed;
   MutexLock lock(&mu_);
-  ReapLocked(now, freed);
+  ReapLocked(now, freed.sessions);
   std::string id = open.session_id();
   if (!id.empty()) {
     auto it = sessions_.find(id);
@@ -136,15 +150,12 @@ void SessionRegistry::ReapLocked(absl::Time now,
 }
 
 int SessionRegistry::Reap(absl::Time now) {
-  std::vector<std::shared_ptr<Session>> freed;
-  {
-    MutexLock lock(&mu_);
-    ReapLocked(now, freed);
-  }
   // Closing (and freeing, when no stream still holds it) happens outside the
   // registry lock.
-  for (const auto& s : freed) s->Close();
-  return static_cast<int>(freed.size());
+  ClosedAtScopeExit freed;
+  MutexLock lock(&mu_);
+  ReapLocked(now, freed.sessions);
+  return static_cast<int>(freed.sessions.size());
 }
 
 void SessionRegistry::CloseAll() {
