@@ -123,6 +123,19 @@ absl::Status CheckPipelines(const v1::PipelineConfig& p,
           "unset"));
     }
   }
+  // So would the MDPM tracker's, under another diver detector: a robot
+  // that believes it tuned MDPM must hear that it does not run.
+  if (p.mdpm().ByteSizeLong() > 0) {
+    const v1::DiverDetector runs =
+        EffectivePipelines(p, defaults).diver_detector();
+    if (runs != v1::DIVER_DETECTOR_MDPM) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "pipelines.mdpm: settings of DIVER_DETECTOR_MDPM, but the session "
+          "runs ",
+          v1::DiverDetector_Name(runs),
+          "; ask for DIVER_DETECTOR_MDPM or leave pipelines.mdpm unset"));
+    }
+  }
   if (p.gesture_vote_frames() >
       static_cast<uint32_t>(perception::GestureVote::kMaxWindowFrames)) {
     return absl::InvalidArgumentError(absl::StrCat(

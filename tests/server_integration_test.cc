@@ -1381,6 +1381,14 @@ TEST_F(ServerTest, BadMdpmOptionsAreRefusedAtOpen) {
   s = SessionStream::Open(*stub_, open, absl::Seconds(10));
   EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(s.status().message()), HasSubstr("slide_frames"));
+  // Valid settings under another detector would be silently unused.
+  open.mutable_pipelines()->mutable_mdpm()->set_slide_frames(15);
+  open.mutable_pipelines()->set_diver_detector(v1::DIVER_DETECTOR_CNN);
+  s = SessionStream::Open(*stub_, open, absl::Seconds(10));
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(s.status().message()),
+              HasSubstr("pipelines.mdpm: settings of DIVER_DETECTOR_MDPM, but "
+                        "the session runs DIVER_DETECTOR_CNN"));
 }
 
 TEST_F(ServerTest, HealthAndReflectionAnswer) {
