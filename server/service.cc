@@ -10,6 +10,7 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
+#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "server/convert.h"
 #include "server/frame_queue.h"
@@ -146,7 +147,8 @@ grpc::Status DiverLinkService::StreamSession(
       },
       [context] { context->TryCancel(); }, absl::Now());
   if (!attachment.ok()) {
-    LOG_INFO("open refused for session \"", request.open().session_id(),
+    LOG_INFO("open refused for session \"",
+             absl::CEscape(request.open().session_id().substr(0, 140)),
              "\" from ", context->peer(), ": ", attachment.status().ToString());
     return ToGrpc(attachment.status());
   }

@@ -24,6 +24,15 @@ struct ClosedAtScopeExit {
 
 }  // namespace
 
+bool IsValidRobotName(const std::string& name) {
+  if (name.size() > kMaxRobotNameLength) return false;
+  for (char c : name) {
+    const auto byte = static_cast<unsigned char>(c);
+    if (byte < 0x20 || byte == 0x7f) return false;
+  }
+  return true;
+}
+
 bool IsValidSessionId(const std::string& id) {
   if (id.empty() || id.size() > 128) return false;
   for (char c : id) {
@@ -56,6 +65,18 @@ absl::StatusOr<SessionRegistry::Attachment> SessionRegistry::Open(
     return absl::InvalidArgumentError(absl::StrCat(
         "open.session_id: \"", absl::CEscape(open.session_id().substr(0, 140)),
         "\" is not 1-128 characters of [A-Za-z0-9._-]"));
+  }
+  // Each session's listing and every log line of its open carry these.
+  for (const auto& [field, value] :
+       {std::pair{"open.robot.robot_id", &open.robot().robot_id()},
+        std::pair{"open.robot.camera.camera_id",
+                  &open.robot().camera().camera_id()}}) {
+    if (!IsValidRobotName(*value)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ": \"", absl::CEscape(value->substr(0, 140)),
+                       "\" is not at most ", kMaxRobotNameLength,
+                       " bytes without control characters"));
+    }
   }
   // Declared before the lock, so that the sessions this open reaps are
   // closed, their watchers told, after the lock is released, as Reap does:

@@ -97,6 +97,11 @@ class SessionRegistry {
 // A valid session id: 1-128 characters of [A-Za-z0-9._-].
 bool IsValidSessionId(const std::string& id);
 
+// A valid robot or camera id: at most kMaxRobotNameLength bytes, no control
+// characters (a newline would forge a log line); may be empty.
+inline constexpr size_t kMaxRobotNameLength = 128;
+bool IsValidRobotName(const std::string& name);
+
 }  // namespace diverlink::server
 
 #endif  // DIVERLINK_SERVER_SESSION_REGISTRY_H_

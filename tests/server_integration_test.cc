@@ -516,6 +516,20 @@ TEST_F(ServerTest, OpenErrorsAreClear) {
   }
   {
     v1::OpenSession o;
+    o.mutable_robot()->set_robot_id(std::string(200, 'a'));
+    cases.push_back({"robot id too long", o, absl::StatusCode::kInvalidArgument,
+                     "open.robot.robot_id: \"aaa"});
+  }
+  {
+    v1::OpenSession o;
+    o.mutable_robot()->mutable_camera()->set_camera_id("front\nforged log");
+    cases.push_back({"camera id with a newline", o,
+                     absl::StatusCode::kInvalidArgument,
+                     "open.robot.camera.camera_id: \"front\\nforged log\" "
+                     "is not at most 128 bytes without control characters"});
+  }
+  {
+    v1::OpenSession o;
     o.mutable_decoder()->set_grammar_name("klingon");
     cases.push_back(
         {"unknown grammar", o, absl::StatusCode::kNotFound, "klingon"});
