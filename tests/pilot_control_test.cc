@@ -6,6 +6,7 @@
 // while the diver signs.
 
 #include <cmath>
+#include <limits>
 
 #include "absl/time/time.h"
 #include "client/pilot/config.h"
@@ -294,6 +295,44 @@ TEST(ControllerTest, CommandsChangeNoFasterThanTheSlewLimit) {
     last_yaw = cmd.yaw;
     last_sequence = cmd.sequence;
   }
+}
+
+// A NaN in a server's box (a network's overflow) is not followed: it
+// turned the PIDs' state to NaN, and with it every command after it, until
+// the diver was lost and found again.
+TEST(ControllerTest, ABoxThatIsNotANumberIsNotFollowed) {
+  auto c = Controller::Create(TestConfig(), nullptr);
+  ASSERT_TRUE(c.ok()) << c.status();
+  for (int i = 0; i < 20; ++i) {
+    const double t = i * 0.05;
+    v1::FrameResult r = DiverAt(0.8, 0.95, t);
+    if (i % 2 == 1) {
+      r.mutable_divers(0)->mutable_normalized_box()->set_x_min(
+          std::numeric_limits<float>::quiet_NaN());
+    }
+    (*c)->OnResult(r, At(t));
+    const AquaCommand cmd = (*c)->Tick(At(t));
+    for (double control : {cmd.roll, cmd.pitch, cmd.yaw, cmd.heave, cmd.speed})
+      ASSERT_TRUE(std::isfinite(control)) << "frame " << i;
+  }
+  EXPECT_GT((*c)->Tick(At(1.0)).yaw, 0.3) << "the good frames still steer";
+}
+
+// Gains whose limits reach past the controls' range (accepted: a PID's
+// limits are its own) never put a control past [-1, 1] on the wire.
+TEST(ControllerTest, CommandsStayInsideTheControlsRange) {
+  PilotConfig config = TestConfig();
+  config.mutable_servo()->mutable_yaw()->set_kp(10);
+  config.mutable_servo()->mutable_yaw()->set_output_max(3);
+  config.mutable_servo()->set_max_command_rate(100);
+  auto c = Controller::Create(config, nullptr);
+  ASSERT_TRUE(c.ok()) << c.status();
+  double most = 0;
+  for (int i = 0; i < 40; ++i) {
+    (*c)->OnResult(DiverAt(0.9, 1.0, i * 0.05), At(i * 0.05));
+    most = std::max(most, (*c)->Tick(At(i * 0.05)).yaw);
+  }
+  EXPECT_DOUBLE_EQ(most, 1.0);
 }
 
 TEST(ControllerTest, FollowsTheTrackedDiverNotTheMostConfidentNewcomer) {

@@ -23,9 +23,19 @@ PidGains GainsFrom(const PidConfig& c) {
   return g;
 }
 
-// Moves `from` towards `to` by at most `step`.
+// Moves `from` towards `to` by at most `step`, within the controls' range
+// [-1, 1] (the links send what they are given).
 double Slew(double from, double to, double step) {
-  return from + std::clamp(to - from, -step, step);
+  return std::clamp(from + std::clamp(to - from, -step, step), -1.0, 1.0);
+}
+
+// A detection the servo may follow: a NaN in a server's box (a network's
+// overflow) would turn the PIDs' state, and every command after it, to NaN.
+bool IsFinite(const v1::DiverDetection& d) {
+  const v1::BoundingBox& b = d.normalized_box();
+  return std::isfinite(d.confidence()) && std::isfinite(b.x_min()) &&
+         std::isfinite(b.y_min()) && std::isfinite(b.x_max()) &&
+         std::isfinite(b.y_max());
 }
 
 }  // namespace
@@ -118,7 +128,9 @@ void Controller::OnResult(const v1::FrameResult& result, absl::Time now) {
   // the most confident one.
   const v1::DiverDetection* best = nullptr;
   for (const v1::DiverDetection& d : result.divers()) {
-    if (d.object_class() == v1::DiverDetection::ROBOT) continue;
+    if (d.object_class() == v1::DiverDetection::ROBOT || !IsFinite(d)) {
+      continue;
+    }
     if (d.confidence() < config_.servo().min_confidence()) continue;
     if (followed_track_ != 0 && d.track_id() == followed_track_) {
       best = &d;
