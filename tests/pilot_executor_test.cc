@@ -206,6 +206,50 @@ TEST_F(ExecutorTest, SnapFiftySecondsThenFollow) {
   EXPECT_EQ(a.instruction_id, 1u);  // Open-ended: the instruction still runs.
 }
 
+// gestures.md: a SNAP without a duration turns snapshots on for the rest
+// of the instruction. First in it, it became an open-ended hover of its
+// own, so the robot hovered for ever and the clauses after it never ran.
+TEST_F(ExecutorTest, SnapFirstThenATaskSnapsWhileTheTaskRuns) {
+  ASSERT_TRUE(executor_
+                  ->Execute(Make(1, "STOP", {{"SNAP"}, {"LEFT", 30}},
+                                 "STOP SNAP AND LEFT 30s GO"),
+                            At(0))
+                  .ok());
+  Activity a = ActivityAt(1);
+  EXPECT_EQ(a.task, LEFT);
+  EXPECT_TRUE(a.snapshots);
+  EXPECT_EQ(a.description, "SNAP + LEFT for 30s");
+  a = ActivityAt(31);  // The instruction is over: snapshots with it.
+  EXPECT_EQ(a.task, FOLLOW);
+  EXPECT_FALSE(a.snapshots);
+  EXPECT_EQ(a.instruction_id, 0u);
+  // Alone, it still hovers and snaps until the next instruction.
+  ASSERT_TRUE(
+      executor_->Execute(Make(2, "STOP", {{"SNAP"}}, "STOP SNAP GO"), At(40))
+          .ok());
+  a = ActivityAt(100);
+  EXPECT_EQ(a.task, HOVER);
+  EXPECT_TRUE(a.snapshots);
+}
+
+// The grammar lets CONTD join a task (CONTD PARAM 0 INCREASE AND LEFT 1),
+// but CONTD keeps the running program: the task was silently dropped after
+// the parameter changed. The whole instruction is refused instead.
+TEST_F(ExecutorTest, ContdWithATaskIsRefusedWhole) {
+  const double target = parameters_->Get("target_size");
+  for (const ClauseSpec& task :
+       {ClauseSpec{"LEFT", 10}, ClauseSpec{"EXEC", -1, 1}}) {
+    absl::Status s = executor_->Execute(
+        Make(1, "CONTD", {{"PARAM", -1, -1, 0, "INCREASE"}, task}, "contd"),
+        At(0));
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << task.task;
+    EXPECT_THAT(std::string(s.message()),
+                ::testing::HasSubstr("CONTD continues the running program"));
+  }
+  EXPECT_DOUBLE_EQ(parameters_->Get("target_size"), target);
+  EXPECT_EQ(ActivityAt(1).task, FOLLOW);
+}
+
 TEST_F(ExecutorTest, ANewStopReplacesTheRunningInstruction) {
   ASSERT_TRUE(
       executor_

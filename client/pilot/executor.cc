@@ -129,6 +129,10 @@ InstructionExecutor::Plan(const v1::Instruction& in) const {
     return plan.empty() ? HOVER : plan.back().task;
   };
   size_t clause_start = 0;  // The first segment of the clause before.
+  // A SNAP without a duration before any task: snapshots for the rest of
+  // the instruction, from the first segment on (an open-ended hover of its
+  // own would never let the clauses after it run).
+  bool snap_from_start = false;
   for (const v1::Clause& clause : in.clauses()) {
     const std::optional<absl::Duration> duration = ClauseDuration(clause);
     const std::string& name = clause.task();
@@ -139,7 +143,7 @@ InstructionExecutor::Plan(const v1::Instruction& in) const {
         plan.push_back({current_task(), duration, true, false,
                         WithDuration("SNAP", duration)});
       } else if (plan.empty()) {
-        plan.push_back({HOVER, std::nullopt, false, true, "SNAP"});
+        snap_from_start = true;
       } else {
         // Together with the clause before it, for the rest.
         plan[clause_start].snapshots_onward = true;
@@ -185,6 +189,22 @@ InstructionExecutor::Plan(const v1::Instruction& in) const {
           absl::StrCat("clause \"", name, "\": not a task this pilot runs"));
     }
     if (plan.size() > first) clause_start = first;
+    // CONTD keeps the running program: a task or program of its own would
+    // be silently dropped, so the instruction is refused instead.
+    if (in.kind() == "CONTD" && plan.size() > first && !plan[first].snapshots) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("clause \"", name,
+                       "\": CONTD continues the running program; start "
+                       "with STOP to switch tasks"));
+    }
+  }
+  if (snap_from_start) {
+    if (plan.empty()) {
+      plan.push_back({HOVER, std::nullopt, false, true, "SNAP"});
+    } else {
+      plan.front().snapshots_onward = true;
+      for (Segment& s : plan) s.description = "SNAP + " + s.description;
+    }
   }
   return plan;
 }
