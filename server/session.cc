@@ -695,30 +695,28 @@ void Session::FillDecoderState(v1::DecoderState& out) const {
 
 absl::StatusOr<uint64_t> Session::Attach(std::function<void()> cancel,
                                          bool take_over) {
-  std::function<void()> cancel_old;
-  uint64_t token;
-  {
-    MutexLock lock(&mu_);
-    if (closed_)
-      return absl::NotFoundError(absl::StrCat("session ", id_, " was closed"));
-    if (attached_token_ != 0) {
-      if (!take_over) {
-        return absl::AlreadyExistsError(absl::StrCat(
-            "session ", id_,
-            " is attached to another stream; set take_over to replace it"));
-      }
-      cancel_old = std::move(cancel_stream_);
+  MutexLock lock(&mu_);
+  if (closed_)
+    return absl::NotFoundError(absl::StrCat("session ", id_, " was closed"));
+  if (attached_token_ != 0) {
+    if (!take_over) {
+      return absl::AlreadyExistsError(absl::StrCat(
+          "session ", id_,
+          " is attached to another stream; set take_over to replace it"));
     }
-    if (expire_time_ != absl::InfiniteFuture() || attached_token_ != 0) {
-      stats_.set_reconnects(stats_.reconnects() + 1);
-    }
-    token = next_token_++;
-    attached_token_ = token;
-    attached_.store(true);
-    cancel_stream_ = std::move(cancel);
-    expire_time_ = absl::InfiniteFuture();
+    // Under the lock: the old stream's handler detaches (taking the lock)
+    // before it returns and gRPC frees the context this cancels. It only
+    // asks gRPC to cancel, and takes no lock of ours.
+    if (cancel_stream_) cancel_stream_();
   }
-  if (cancel_old) cancel_old();
+  if (expire_time_ != absl::InfiniteFuture() || attached_token_ != 0) {
+    stats_.set_reconnects(stats_.reconnects() + 1);
+  }
+  const uint64_t token = next_token_++;
+  attached_token_ = token;
+  attached_.store(true);
+  cancel_stream_ = std::move(cancel);
+  expire_time_ = absl::InfiniteFuture();
   return token;
 }
 
@@ -737,18 +735,17 @@ bool Session::Expired(absl::Time now) const {
 }
 
 void Session::Close() {
-  std::function<void()> cancel;
   std::vector<std::shared_ptr<WatchQueue>> watchers;
   {
     MutexLock lock(&mu_);
     closed_ = true;
-    cancel = std::move(cancel_stream_);
+    // Under the lock, as in Attach.
+    if (cancel_stream_) cancel_stream_();
     cancel_stream_ = nullptr;
     attached_token_ = 0;
     attached_.store(false);
     watchers.swap(watchers_);
   }
-  if (cancel) cancel();
   for (const auto& w : watchers) w->Close();
 }
 
