@@ -173,13 +173,27 @@ void PathSearch::Run(const std::vector<std::vector<float>>& evidence,
   // Exact pruning: the hints are whole paths, so the p-th best of their
   // scores is a lower bound on the p-th best path; a partial path that
   // cannot reach it even with the best evidence and transition in every
-  // remaining frame cannot be among the p best.
+  // remaining frame cannot be among the p best. Only distinct paths count:
+  // last frame's paths slid by a frame often coincide, and p copies of the
+  // best path would set the bound at the best score.
   float bound = kNoPath;
-  hint_scores_.clear();
+  distinct_hints_.clear();
   for (const std::vector<int>& h : hints) {
-    if (static_cast<int>(h.size()) == frames)
-      hint_scores_.push_back(Score(h, evidence));
+    if (static_cast<int>(h.size()) == frames) distinct_hints_.push_back(&h);
   }
+  std::sort(distinct_hints_.begin(), distinct_hints_.end(),
+            [](const std::vector<int>* a, const std::vector<int>* b) {
+              return *a < *b;
+            });
+  distinct_hints_.erase(
+      std::unique(distinct_hints_.begin(), distinct_hints_.end(),
+                  [](const std::vector<int>* a, const std::vector<int>* b) {
+                    return *a == *b;
+                  }),
+      distinct_hints_.end());
+  hint_scores_.clear();
+  for (const std::vector<int>* h : distinct_hints_)
+    hint_scores_.push_back(Score(*h, evidence));
   if (static_cast<int>(hint_scores_.size()) >= pool_) {
     std::nth_element(hint_scores_.begin(), hint_scores_.begin() + (pool_ - 1),
                      hint_scores_.end(), std::greater<float>());

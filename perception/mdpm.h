@@ -197,6 +197,7 @@ class PathSearch {
   std::vector<uint8_t> counts_;  // [t][window]
   std::vector<EndEntry> ends_;
   float max_log_transition_ = -std::numeric_limits<float>::infinity();
+  std::vector<const std::vector<int>*> distinct_hints_;
   std::vector<float> hint_scores_;
   std::vector<float> reach_;
 };

@@ -145,6 +145,32 @@ TEST(MdpmTest, HintsSpeedTheSearchButNeverChangeIt) {
   }
 }
 
+// Last frame's paths slid by one frame often coincide: p copies of the
+// best path are one hint, not p, or the bound would be the best path's own
+// score and prune the second best.
+TEST(MdpmTest, DuplicateHintsCountOnce) {
+  std::vector<cv::Point2f> centres;
+  for (int x = 0; x < 6; ++x) centres.emplace_back(30.0f * x + 15, 15);
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<float> prob(0.05f, 0.95f);
+  for (int trial = 0; trial < 20; ++trial) {
+    std::vector<std::vector<float>> evidence(
+        6, std::vector<float>(centres.size()));
+    for (auto& row : evidence) {
+      for (float& e : row) e = prob(rng);
+    }
+    PathSearch search(centres, 4, 0);
+    std::vector<ScoredPath> plain, hinted;
+    search.Run(evidence, plain, {});
+    ASSERT_EQ(plain.size(), 4u);
+    const std::vector<std::vector<int>> hints(4, plain[0].windows);
+    search.Run(evidence, hinted, hints);
+    ASSERT_EQ(hinted.size(), plain.size()) << trial;
+    for (size_t i = 0; i < plain.size(); ++i)
+      EXPECT_NEAR(plain[i].log_prob, hinted[i].log_prob, 1e-4) << trial;
+  }
+}
+
 TEST(MdpmTest, CornerWindowsAreNotFavouredOverInteriorOnes) {
   // A 5x5 grid with the same evidence everywhere: staying put must be as
   // likely in a corner as in the middle.
