@@ -4,6 +4,7 @@
 // errors) and its frame sources (image folders in numeric order, unreadable
 // files skipped with a reason, missing sources refused).
 
+#include <filesystem>
 #include <fstream>
 #include <string>
 #include <vector>
@@ -261,12 +262,22 @@ TEST(SnapshotterTest, SavesTheStreamedJpegWhileSnappingAtMostOncePerInterval) {
       snapshots.Offer(snapping, 1, t0 + absl::Milliseconds(500), 3, "jpeg-3"));
   EXPECT_TRUE(snapshots.Offer(snapping, 1, t0 + absl::Seconds(1), 4, "jpeg-4"));
   EXPECT_EQ(snapshots.saved(), 2);
-  std::ifstream saved(dir + "/frame-4.jpg", std::ios::binary);
+  std::ifstream saved(dir + "/frame-19700101T000141.000Z-4.jpg",
+                      std::ios::binary);
   const std::string bytes((std::istreambuf_iterator<char>(saved)),
                           std::istreambuf_iterator<char>());
   EXPECT_EQ(bytes, "jpeg-4");
-  EXPECT_FALSE(std::ifstream(dir + "/frame-1.jpg").good());
-  EXPECT_FALSE(std::ifstream(dir + "/frame-3.jpg").good());
+  // A restarted pilot numbers its frames from 1 again: the earlier run's
+  // pictures stay.
+  Snapshotter restarted(dir, nullptr);
+  EXPECT_TRUE(restarted.Offer(snapping, 1, t0 + absl::Hours(1), 4, "again"));
+  std::vector<std::string> files;
+  for (const auto& entry : std::filesystem::directory_iterator(dir))
+    files.push_back(entry.path().filename().string());
+  EXPECT_THAT(files, ::testing::UnorderedElementsAre(
+                         "frame-19700101T000140.000Z-2.jpg",
+                         "frame-19700101T000141.000Z-4.jpg",
+                         "frame-19700101T010140.000Z-4.jpg"));
 }
 
 TEST(SnapshotterTest, AFolderItCannotWriteLosesTheSnapshotNotTheRun) {

@@ -116,8 +116,12 @@ bool Snapshotter::Offer(const Activity& activity, double interval_s,
   }
   std::error_code ec;
   std::filesystem::create_directories(directory_, ec);
-  const std::string path =
-      absl::StrCat(directory_, "/frame-", sequence, ".jpg");
+  // Named by the capture time too: the sequence starts at 1 again in every
+  // run, and a restarted pilot overwrote the earlier dive's pictures.
+  const std::string path = absl::StrCat(
+      directory_, "/frame-",
+      absl::FormatTime("%Y%m%dT%H%M%E3SZ", time, absl::UTCTimeZone()), "-",
+      sequence, ".jpg");
   std::ofstream out(path, std::ios::binary);
   out.write(jpeg.data(), static_cast<std::streamsize>(jpeg.size()));
   if (!out) {

@@ -68,7 +68,9 @@ class PilotLog : public InstructionExecutor::Listener {
 };
 
 // Saves the frames of SNAP activities into the config's directory, at most
-// one per interval. Not thread-safe.
+// one per interval, as frame-<UTC capture time>-<sequence>.jpg (e.g.
+// frame-20261222T101502.300Z-42.jpg), so that runs never overwrite each
+// other's. Not thread-safe.
 class Snapshotter {
  public:
   Snapshotter(std::string directory, PilotLog* log)
