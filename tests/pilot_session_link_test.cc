@@ -11,6 +11,7 @@
 
 #include "client/pilot/session_link.h"
 #include "client/session_stream.h"
+#include "gmock/gmock.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "tests/server_process.h"
@@ -112,6 +113,49 @@ TEST(PilotSessionLinkTest, WhileTheServerIsGoneSendsFailFastAndSayWhen) {
   EXPECT_EQ(again.status().code(), absl::StatusCode::kUnavailable);
   EXPECT_NE(again.status().message().find("next attempt in"), std::string::npos)
       << again.status();
+}
+
+// Why the robot hovers reaches the log once per kind of failure: an
+// unreachable server is said once however often it is retried, and a
+// different refusal (another stream holds the session) again.
+TEST(PilotSessionLinkTest, FailedOpensAreToldOncePerReason) {
+  auto server = testing::ServerProcess::Start({});
+  ASSERT_TRUE(server.ok()) << server.status();
+  auto channel = grpc::CreateChannel((*server)->address(),
+                                     grpc::InsecureChannelCredentials());
+  ReconnectPolicy policy;
+  policy.initial = absl::ZeroDuration();  // Every send retries.
+  policy.max = absl::ZeroDuration();
+  policy.open_timeout = absl::Milliseconds(500) * testing::kSlowdown;
+  SessionLink holder(channel, Open("held"), policy, nullptr, nullptr);
+  ASSERT_TRUE(
+      holder.Send(TokenFrame(1, v1::GESTURE_ZERO, v1::GESTURE_ZERO)).ok());
+
+  std::vector<absl::StatusCode> told;
+  SessionLink second(
+      channel, Open("held"), policy, nullptr, nullptr,
+      [&told](const absl::Status& s) { told.push_back(s.code()); });
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(second.Send(TokenFrame(1, v1::GESTURE_ZERO, v1::GESTURE_ZERO))
+                  .status()
+                  .code(),
+              absl::StatusCode::kAlreadyExists);
+  }
+  EXPECT_THAT(told, ::testing::ElementsAre(absl::StatusCode::kAlreadyExists));
+
+  auto gone =
+      grpc::CreateChannel("127.0.0.1:1", grpc::InsecureChannelCredentials());
+  told.clear();
+  SessionLink unreachable(
+      gone, Open("x"), policy, nullptr, nullptr,
+      [&told](const absl::Status& s) { told.push_back(s.code()); });
+  for (int i = 0; i < 3; ++i)
+    EXPECT_FALSE(
+        unreachable.Send(TokenFrame(1, v1::GESTURE_ZERO, v1::GESTURE_ZERO))
+            .ok());
+  EXPECT_THAT(told, ::testing::ElementsAre(absl::StatusCode::kUnavailable));
+  EXPECT_TRUE(holder.Close().ok());
+  EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
 }
 
 }  // namespace

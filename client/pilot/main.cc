@@ -149,6 +149,9 @@ absl::Status Run() {
           brain.OnLinkDropped();
         }
         events.Failure(absl::Now(), "link_dropped", why);
+      },
+      [&events](const absl::Status& why) {
+        events.Failure(absl::Now(), "connect_failed", why);
       });
 
   const std::string& source = config.camera().source();

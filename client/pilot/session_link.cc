@@ -12,13 +12,15 @@ namespace diverlink::pilot {
 
 SessionLink::SessionLink(std::shared_ptr<grpc::Channel> channel,
                          v1::OpenSession open, const ReconnectPolicy& policy,
-                         OpenedCallback on_opened, DroppedCallback on_dropped)
+                         OpenedCallback on_opened, DroppedCallback on_dropped,
+                         FailedCallback on_failed)
     : channel_(channel),
       stub_(v1::DiverLink::NewStub(channel)),
       open_(std::move(open)),
       policy_(policy),
       on_opened_(std::move(on_opened)),
       on_dropped_(std::move(on_dropped)),
+      on_failed_(std::move(on_failed)),
       backoff_(policy.initial) {}
 
 absl::Status SessionLink::Connect() {
@@ -45,8 +47,14 @@ absl::Status SessionLink::Connect() {
   if (!stream.ok()) {
     next_attempt_ = now + backoff_;
     backoff_ = std::min(backoff_ * 2, policy_.max);
+    if (std::string failure = stream.status().ToString();
+        failure != last_failure_) {
+      last_failure_ = std::move(failure);
+      if (on_failed_) on_failed_(stream.status());
+    }
     return stream.status();
   }
+  last_failure_.clear();
   stream_ = std::move(*stream);
   open_.set_session_id(stream_->opened().session().session_id());
   backoff_ = policy_.initial;

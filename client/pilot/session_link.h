@@ -33,13 +33,18 @@ struct ReconnectPolicy {
 
 class SessionLink {
  public:
-  // Told of each (re)opened session and of each drop, for the log.
+  // Told of each (re)opened session and of each drop, for the log; and of
+  // a failed attempt to open whose error differs from the last attempt's
+  // (an unreachable server, a refused token, a session another stream
+  // holds), so that the operator hears why the robot hovers without a line
+  // per retry.
   using OpenedCallback = std::function<void(const v1::SessionOpened&)>;
   using DroppedCallback = std::function<void(const absl::Status&)>;
+  using FailedCallback = std::function<void(const absl::Status&)>;
 
   SessionLink(std::shared_ptr<grpc::Channel> channel, v1::OpenSession open,
               const ReconnectPolicy& policy, OpenedCallback on_opened,
-              DroppedCallback on_dropped);
+              DroppedCallback on_dropped, FailedCallback on_failed = nullptr);
 
   // Sends one frame and returns its result. UNAVAILABLE (at once) while the
   // link is down and the next retry is not due; the error of the attempt
@@ -65,6 +70,9 @@ class SessionLink {
   ReconnectPolicy policy_;
   OpenedCallback on_opened_;
   DroppedCallback on_dropped_;
+  FailedCallback on_failed_;
+  std::string
+      last_failure_;  // Of the last failed attempt; empty after an open.
   std::unique_ptr<client::SessionStream> stream_;
   absl::Duration backoff_;
   absl::Time next_attempt_ = absl::InfinitePast();
