@@ -47,8 +47,12 @@ absl::Status ValidateDetectorModel(const DetectorModel& m) {
     return bad("mean", "needs 3 values, has ", m.mean_size());
   if (m.scale_size() != 3)
     return bad("scale", "needs 3 values, has ", m.scale_size());
+  for (float v : m.mean()) {
+    if (!std::isfinite(v)) return bad("mean", "values must be finite, not ", v);
+  }
   for (float s : m.scale()) {
-    if (!(s > 0)) return bad("scale", "values must be positive, not ", s);
+    if (!(s > 0) || !std::isfinite(s))
+      return bad("scale", "values must be positive and finite, not ", s);
   }
   if (m.class_names_size() == 0) return bad("class_names", "missing");
   if (m.layout() == OUTPUT_LAYOUT_UNSPECIFIED ||
