@@ -8,9 +8,9 @@
 #include <thread>
 #include <utility>
 
+#include "absl/strings/escaping.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
-#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "server/convert.h"
 #include "server/frame_queue.h"
@@ -241,17 +241,21 @@ grpc::Status DiverLinkService::AnalyzeImage(
   }
   v1::OpenSession open;
   *open.mutable_pipelines() = request->pipelines();
-  auto session =
-      Session::Create("analyze", open, analysis_defaults_, absl::Now());
-  if (!session.ok()) return ToGrpc(session.status());
-  if (!request->has_image()) {
-    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "image: required");
-  }
-  v1::Frame frame;
-  *frame.mutable_image() = request->image();
   v1::FrameResult result;
   {
+    // The gate bounds the pipelines built at once too: a call that misses
+    // the cache builds a set (networks copied and run once, tens of MB),
+    // and a burst of calls would otherwise build one each.
     AnalysisGate::Pass pass = analysis_gate_.Enter();
+    auto session =
+        Session::Create("analyze", open, analysis_defaults_, absl::Now());
+    if (!session.ok()) return ToGrpc(session.status());
+    if (!request->has_image()) {
+      return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                          "image: required");
+    }
+    v1::Frame frame;
+    *frame.mutable_image() = request->image();
     (*session)->ProcessFrame(frame, absl::Now(), /*dropped_before=*/0, result);
   }
   if (result.status().code() != 0) {
