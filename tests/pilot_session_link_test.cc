@@ -5,6 +5,7 @@
 // where it was; while the server is gone, sends fail fast instead of
 // stalling the camera loop.
 
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -156,6 +157,25 @@ TEST(PilotSessionLinkTest, FailedOpensAreToldOncePerReason) {
   EXPECT_THAT(told, ::testing::ElementsAre(absl::StatusCode::kUnavailable));
   EXPECT_TRUE(holder.Close().ok());
   EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
+}
+
+// The channel's own backoff is held to the pilot's: gRPC's default grows
+// to 120 s, which would keep a robot hovering that long after its server
+// came back.
+TEST(PilotSessionLinkTest, TheChannelsBackoffIsTheReconnectPolicys) {
+  ReconnectPolicy policy;
+  policy.initial = absl::Milliseconds(200);
+  policy.max = absl::Seconds(5);
+  const grpc::ChannelArguments arguments = ChannelArgumentsFor(policy);
+  const grpc_channel_args args = arguments.c_channel_args();
+  std::map<std::string, int> set;
+  for (size_t i = 0; i < args.num_args; ++i) {
+    if (args.args[i].type == GRPC_ARG_INTEGER)
+      set[args.args[i].key] = args.args[i].value.integer;
+  }
+  EXPECT_EQ(set[GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS], 200);
+  EXPECT_EQ(set[GRPC_ARG_MIN_RECONNECT_BACKOFF_MS], 200);
+  EXPECT_EQ(set[GRPC_ARG_MAX_RECONNECT_BACKOFF_MS], 5000);
 }
 
 }  // namespace

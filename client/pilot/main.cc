@@ -125,7 +125,8 @@ absl::Status Run() {
   PilotLog& events = **log;
   Controller& brain = **controller;
   auto channel = client::OpenChannel(
-      client::WithConnectionFlags(ConnectionFor(config.server())));
+      client::WithConnectionFlags(ConnectionFor(config.server())),
+      ChannelArgumentsFor(policy));
   if (!channel.ok()) return channel.status();
   // Guards the controller: the control thread ticks it while the capture
   // thread feeds it results and these callbacks tell it of the link.

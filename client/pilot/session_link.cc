@@ -3,12 +3,25 @@
 #include "client/pilot/session_link.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 
 namespace diverlink::pilot {
+
+grpc::ChannelArguments ChannelArgumentsFor(const ReconnectPolicy& policy) {
+  auto ms = [](absl::Duration d) {
+    return static_cast<int>(
+        std::clamp<int64_t>(absl::ToInt64Milliseconds(d), 1, INT32_MAX));
+  };
+  grpc::ChannelArguments arguments;
+  arguments.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, ms(policy.initial));
+  arguments.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, ms(policy.initial));
+  arguments.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, ms(policy.max));
+  return arguments;
+}
 
 SessionLink::SessionLink(std::shared_ptr<grpc::Channel> channel,
                          v1::OpenSession open, const ReconnectPolicy& policy,

@@ -31,6 +31,12 @@ struct ReconnectPolicy {
   absl::Duration open_timeout = absl::Seconds(2);
 };
 
+// Channel arguments that hold gRPC's own reconnect backoff to `policy`'s
+// bounds. Left at gRPC's defaults, a channel whose server was down for a
+// few minutes backs off up to 120 s by itself, and the robot hovered that
+// long after the server came back, whatever reconnect_max said.
+grpc::ChannelArguments ChannelArgumentsFor(const ReconnectPolicy& policy);
+
 class SessionLink {
  public:
   // Told of each (re)opened session and of each drop, for the log; and of
