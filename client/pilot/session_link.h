@@ -77,8 +77,8 @@ class SessionLink {
   OpenedCallback on_opened_;
   DroppedCallback on_dropped_;
   FailedCallback on_failed_;
-  std::string
-      last_failure_;  // Of the last failed attempt; empty after an open.
+  // The last failed attempt's error; empty after an open.
+  std::string last_failure_;
   std::unique_ptr<client::SessionStream> stream_;
   absl::Duration backoff_;
   absl::Time next_attempt_ = absl::InfinitePast();
