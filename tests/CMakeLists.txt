@@ -58,7 +58,7 @@ target_link_libraries(diverlink_test_grpc_proto PUBLIC diverlink_health_proto)
 add_library(diverlink_test_support STATIC server_process.cc)
 target_include_directories(diverlink_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(diverlink_test_support PRIVATE DIVERLINK_BINARY_DIR="${PROJECT_BINARY_DIR}")
-target_link_libraries(diverlink_test_support PUBLIC absl::statusor absl::time PRIVATE absl::strings absl::synchronization diverlink_warnings)
+target_link_libraries(diverlink_test_support PUBLIC absl::statusor absl::time PRIVATE absl::strings diverlink_warnings)
 diverlink_test(server_process_test server_process_test.cc diverlink_test_support absl::strings)
 
 # The gesture detector tests borrow training_test's SSD layout example.
@@ -146,7 +146,7 @@ add_dependencies(pilot_closed_loop_test diverlinkd)
 # run of it; bad input fails alone and by name; its results file and
 # progress text.
 diverlink_test(batch_test batch_test.cc diverlink_batch diverlink_results_log diverlink_test_support
-               absl::strings absl::str_format absl::synchronization gRPC::grpc++)
+               absl::strings absl::str_format gRPC::grpc++)
 add_dependencies(batch_test diverlinkd diverlink-pilot diverlink-batch diverlink-synth)
 
 diverlink_test(mutex_test mutex_test.cc diverlink_common)

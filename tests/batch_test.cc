@@ -19,10 +19,10 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
-#include "absl/synchronization/mutex.h"
 #include "client/batch/progress.h"
 #include "client/results_log.h"
 #include "client/session_stream.h"
+#include "common/mutex.h"
 #include "diverlink/v1/diverlink.grpc.pb.h"
 #include "gmock/gmock.h"
 #include "google/protobuf/util/message_differencer.h"
@@ -321,7 +321,7 @@ class ResumingService final : public v1::DiverLink::Service {
                             google::protobuf::Empty*) override {
     const auto header =
         context->client_metadata().find(client::kSessionIdHeader);
-    absl::MutexLock lock(&mutex_);
+    MutexLock lock(&mutex_);
     closes_.push_back(
         {request->name(),
          header == context->client_metadata().end()
@@ -332,12 +332,12 @@ class ResumingService final : public v1::DiverLink::Service {
 
   // (name, routing header) of each CloseSession, in order.
   std::vector<std::pair<std::string, std::string>> closes() {
-    absl::MutexLock lock(&mutex_);
+    MutexLock lock(&mutex_);
     return closes_;
   }
 
  private:
-  absl::Mutex mutex_;
+  Mutex mutex_;
   std::vector<std::pair<std::string, std::string>> closes_;
 };
 

@@ -14,8 +14,8 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
-#include "absl/synchronization/mutex.h"
 #include "absl/time/clock.h"
+#include "common/mutex.h"
 
 namespace diverlink::testing {
 namespace {
@@ -74,13 +74,14 @@ class TempDirRegistry {
   }
 
   void Add(std::string dir) {
-    absl::MutexLock lock(&mutex_);
+    MutexLock lock(&mutex_);
     dirs_.push_back(std::move(dir));
   }
 
  private:
   const pid_t owner_ = getpid();
-  absl::Mutex mutex_;
+  // The project's mutex: TSan cannot see Debian's absl::Mutex.
+  Mutex mutex_;
   std::vector<std::string> dirs_;
 };
 
