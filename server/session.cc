@@ -66,6 +66,15 @@ v1::PipelineConfig EffectivePipelines(const v1::PipelineConfig& requested,
   return p;
 }
 
+// INVALID_ARGUMENT for pipelines.`field`, the settings of pipeline `of`,
+// on a session that runs `runs` instead.
+absl::Status UnusedSettings(absl::string_view field, absl::string_view of,
+                            absl::string_view runs) {
+  return absl::InvalidArgumentError(absl::StrCat(
+      "pipelines.", field, ": settings of ", of, ", but the session runs ",
+      runs, "; ask for ", of, " or leave pipelines.", field, " unset"));
+}
+
 absl::Status CheckPipelines(const v1::PipelineConfig& p,
                             const SessionDefaults& defaults) {
   if (!v1::DiverDetector_IsValid(p.diver_detector())) {
@@ -110,30 +119,23 @@ absl::Status CheckPipelines(const v1::PipelineConfig& p,
                      "GESTURE_RECOGNIZER_NONE or send client_token"));
   }
   // The region pipeline's settings on a session that runs another
-  // recognizer would be silently unused.
+  // recognizer, or the MDPM tracker's under another diver detector, would
+  // be silently unused: a robot that believes it tuned them must hear that
+  // they do not run.
   if (p.gestures().ByteSizeLong() > 0) {
     const v1::GestureRecognizer runs =
         EffectivePipelines(p, defaults).gesture_recognizer();
     if (runs != v1::GESTURE_RECOGNIZER_REGION_CNN) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "pipelines.gestures: settings of GESTURE_RECOGNIZER_REGION_CNN, but "
-          "the session runs ",
-          v1::GestureRecognizer_Name(runs),
-          "; ask for GESTURE_RECOGNIZER_REGION_CNN or leave pipelines.gestures "
-          "unset"));
+      return UnusedSettings("gestures", "GESTURE_RECOGNIZER_REGION_CNN",
+                            v1::GestureRecognizer_Name(runs));
     }
   }
-  // So would the MDPM tracker's, under another diver detector: a robot
-  // that believes it tuned MDPM must hear that it does not run.
   if (p.mdpm().ByteSizeLong() > 0) {
     const v1::DiverDetector runs =
         EffectivePipelines(p, defaults).diver_detector();
     if (runs != v1::DIVER_DETECTOR_MDPM) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "pipelines.mdpm: settings of DIVER_DETECTOR_MDPM, but the session "
-          "runs ",
-          v1::DiverDetector_Name(runs),
-          "; ask for DIVER_DETECTOR_MDPM or leave pipelines.mdpm unset"));
+      return UnusedSettings("mdpm", "DIVER_DETECTOR_MDPM",
+                            v1::DiverDetector_Name(runs));
     }
   }
   if (p.gesture_vote_frames() >
