@@ -6,6 +6,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "google/protobuf/util/time_util.h"
 #include "opencv2/imgproc.hpp"
 #include "perception/mdpm_detector.h"
 #include "server/convert.h"
@@ -453,6 +454,17 @@ absl::Status Session::CheckFrame(const v1::Frame& frame) const {
         "frame sequence ", frame.sequence(),
         " is not after the last accepted frame ", *last_sequence_));
   }
+  if (frame.has_capture_time()) {
+    using google::protobuf::util::TimeUtil;
+    const google::protobuf::Timestamp& t = frame.capture_time();
+    if (t.seconds() < TimeUtil::kTimestampMinSeconds ||
+        t.seconds() > TimeUtil::kTimestampMaxSeconds || t.nanos() < 0 ||
+        t.nanos() > 999'999'999) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "capture_time {seconds: ", t.seconds(), " nanos: ", t.nanos(),
+          "} is not a valid timestamp (years 1-9999, nanos in [0, 1e9))"));
+    }
+  }
   if (frame.has_image() &&
       static_cast<int64_t>(frame.image().data().size()) > max_frame_bytes_) {
     return absl::InvalidArgumentError(
@@ -511,15 +523,13 @@ void Session::ProcessFrame(const v1::Frame& frame, absl::Time received,
     FillDecoderState(*result.mutable_decoder());
   } else {
     last_sequence_ = frame.sequence();
-    // The decoder's clock must not go back; a robot clock that steps back is
-    // held at the last time rather than rejecting every later frame.
-    last_capture_time_ = std::max(last_capture_time_, capture_time);
+    AdvanceSessionTime(capture_time);
     last_frame_time_ = received;
     RecordFrameRate(received);
     if (!decoded.empty()) {
-      DetectDiver(decoded, last_capture_time_, result);
+      DetectDiver(decoded, session_time_, result);
       std::optional<fsm::GesturePair> seen =
-          RecognizeGestures(decoded, last_capture_time_, result);
+          RecognizeGestures(decoded, session_time_, result);
       // A client's own token wins over what the server sees.
       if (!frame.has_client_token()) observation = seen;
     }
@@ -536,7 +546,7 @@ void Session::ProcessFrame(const v1::Frame& frame, absl::Time received,
       result.mutable_observed_token()->set_right(ToProto(observation->right));
     }
     const absl::Time decode_start = absl::Now();
-    fsm::Step step = decoder_.Observe(observation, last_capture_time_);
+    fsm::Step step = decoder_.Observe(observation, session_time_);
     const fsm::Grammar& grammar = decoder_.grammar();
     for (int i = 0; i < step.event_count; ++i) {
       v1::DecoderEvent* e = result.add_events();
@@ -669,6 +679,17 @@ std::optional<fsm::GesturePair> Session::RecognizeGestures(
     }
   }
   return perception::TokenOf(*hands);
+}
+
+void Session::AdvanceSessionTime(absl::Time capture_time) {
+  // The trackers' and the decoder's clock must not go back. Holding it at
+  // the last time until the robot's clock caught up (NTP correcting a bad
+  // RTC, or one garbage timestamp far ahead) froze it for the step's
+  // length: coasting tracks never expired and the decoder never abandoned.
+  // Re-basing keeps it running at the robot's pace from where it was.
+  const absl::Time shifted = capture_time + capture_offset_;
+  if (shifted < session_time_) capture_offset_ += session_time_ - shifted;
+  session_time_ = std::max(session_time_, shifted);
 }
 
 void Session::RecordFrameRate(absl::Time received) {

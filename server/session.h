@@ -154,6 +154,9 @@ class Session {
   void FillDecoderState(v1::DecoderState& out) const
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void RecordFrameRate(absl::Time received) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Moves the session's clock to a frame captured at `capture_time`.
+  void AdvanceSessionTime(absl::Time capture_time)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Runs the session's diver detector, if any, on a decoded frame.
   void DetectDiver(const cv::Mat& image, absl::Time capture_time,
                    v1::FrameResult& result) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
@@ -194,7 +197,11 @@ class Session {
   // otherwise), for the result's marker detections.
   const perception::MarkerGestureRecognizer* card_reader_ ABSL_GUARDED_BY(mu_);
   std::optional<uint64_t> last_sequence_ ABSL_GUARDED_BY(mu_);
-  absl::Time last_capture_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
+  // The session's clock: capture times shifted by capture_offset_, which
+  // grows whenever the robot's clock steps back, so that this clock never
+  // goes back and keeps running from where it was (SessionTime).
+  absl::Time session_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
+  absl::Duration capture_offset_ ABSL_GUARDED_BY(mu_);
   absl::Time last_frame_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   std::string pending_reset_text_ ABSL_GUARDED_BY(mu_);
   bool pending_reset_ ABSL_GUARDED_BY(mu_) = false;

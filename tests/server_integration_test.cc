@@ -23,6 +23,7 @@
 #include "client/connection.h"
 #include "client/scripted_session.h"
 #include "client/session_stream.h"
+#include "common/proto_time.h"
 #include "diverlink/v1/diverlink.grpc.pb.h"
 #include "gmock/gmock.h"
 #include "google/protobuf/util/time_util.h"
@@ -375,6 +376,12 @@ TEST_F(ServerTest, BadFramesGetTheirErrorAndTheSessionCarriesOn) {
   }
   {
     v1::Frame f = maker.Next(&kHover);
+    f.mutable_capture_time()->set_seconds(INT64_MAX);
+    bad.push_back(
+        {"capture time past year 9999", f, "is not a valid timestamp"});
+  }
+  {
+    v1::Frame f = maker.Next(&kHover);
     f.set_sequence(2);  // Long accepted already.
     bad.push_back(
         {"out of sequence", f, "is not after the last accepted frame"});
@@ -403,6 +410,45 @@ TEST_F(ServerTest, BadFramesGetTheirErrorAndTheSessionCarriesOn) {
   ASSERT_TRUE(GetSession("bad-frames", &session).ok());
   EXPECT_EQ(session.stats().frames_rejected(), bad.size());
   EXPECT_EQ(session.stats().instructions_emitted(), 1u);
+}
+
+// NTP correcting a robot's clock by an hour must not freeze the session:
+// its clock runs on from where it was, so a partial instruction is still
+// abandoned after the timeout of frames that follow.
+TEST_F(ServerTest, AClockSteppedBackKeepsTheSessionsTimeRunning) {
+  v1::OpenSession open;
+  open.set_session_id("clock-step");
+  open.mutable_decoder()->set_hold_frames(3);
+  ToProto(absl::Seconds(2), *open.mutable_decoder()->mutable_abandon_timeout());
+  auto opened = SessionStream::Open(*stub_, open, absl::Seconds(60));
+  ASSERT_TRUE(opened.ok()) << opened.status();
+  SessionStream& stream = **opened;
+  FrameMaker maker;
+  ASSERT_THAT(SendAll(stream, maker.Sign({kStop}, 3)), IsEmpty());
+
+  // Frames an hour earlier, 100 ms apart, for 3 s: past the 2 s timeout.
+  const absl::Time stepped_back =
+      absl::FromUnixMillis(1'800'000'000'000) - absl::Hours(1);
+  std::vector<std::string> abandoned;
+  for (int i = 0; i < 30; ++i) {
+    v1::Frame f = maker.Next(nullptr);
+    ToProto(stepped_back + absl::Milliseconds(100 * i),
+            *f.mutable_capture_time());
+    auto r = stream.Send(f);
+    ASSERT_TRUE(r.ok()) << r.status();
+    ASSERT_EQ(r->status().code(), 0) << r->status().message();
+    // The result still carries the frame's own capture time.
+    EXPECT_EQ(FromProto(r->capture_time()), FromProto(f.capture_time()));
+    for (const v1::DecoderEvent& e : r->events()) {
+      if (e.kind() == v1::DecoderEvent::INSTRUCTION_ABANDONED) {
+        abandoned.push_back(absl::StrCat(i, ": ", e.partial_text()));
+      }
+    }
+  }
+  // Abandoned once more than 2 s of the new clock have passed since STOP:
+  // the first stepped-back frame takes STOP's last frame's session time, so
+  // frame 21 is the first past 2 s.
+  EXPECT_THAT(abandoned, ElementsAre("21: STOP"));
 }
 
 TEST_F(ServerTest, RealImagesAreDecodedWithTheirSize) {
