@@ -14,7 +14,7 @@ target_link_libraries(diverlink_connection_flags PUBLIC diverlink_client PRIVATE
 add_library(diverlink_frame_source STATIC frame_source.cc)
 target_include_directories(diverlink_frame_source PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(diverlink_frame_source PUBLIC ${OpenCV_LIBS} absl::statusor absl::time
-                      PRIVATE absl::strings diverlink_warnings)
+                      PRIVATE diverlink_common absl::strings diverlink_warnings)
 
 # Results as JSON lines (the pilot's --results, the batch's --out).
 add_library(diverlink_results_log STATIC results_log.cc)

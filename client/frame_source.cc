@@ -13,6 +13,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
+#include "common/clock.h"
 #include "opencv2/imgcodecs.hpp"
 #include "opencv2/videoio.hpp"
 
@@ -40,14 +41,14 @@ class DirectorySource : public FrameSource {
       : files_(std::move(files)),
         fps_(fps),
         pacing_(pacing),
-        start_(absl::Now()) {}
+        start_(MonotonicNow()) {}
 
   absl::StatusOr<CapturedFrame> Next() override {
     if (pacing_ == Pacing::kRealTime) {
       // Behind (the link or server slower than the camera): on to the frame
       // due now.
       const auto due_now = static_cast<size_t>(
-          std::max(0.0, absl::ToDoubleSeconds(absl::Now() - start_) * fps_));
+          std::max(0.0, absl::ToDoubleSeconds(MonotonicNow() - start_) * fps_));
       if (due_now > next_) {
         const size_t to = std::min(due_now, files_.size());
         skipped_ += static_cast<int64_t>(to - next_);
@@ -62,7 +63,7 @@ class DirectorySource : public FrameSource {
     f.index = static_cast<int64_t>(i);
     f.time = start_ + absl::Seconds(static_cast<double>(i) / fps_);
     // Played in real time, as the camera would have delivered them.
-    if (pacing_ == Pacing::kRealTime) absl::SleepFor(f.time - absl::Now());
+    if (pacing_ == Pacing::kRealTime) absl::SleepFor(f.time - MonotonicNow());
     f.bgr = cv::imread(files_[i], cv::IMREAD_COLOR);
     if (f.bgr.empty()) {
       return absl::DataLossError(
@@ -94,7 +95,7 @@ class CaptureSource : public FrameSource {
         name_(std::move(name)),
         file_(file),
         real_time_(file && pacing == Pacing::kRealTime),
-        start_(absl::Now()) {}
+        start_(MonotonicNow()) {}
 
   absl::StatusOr<CapturedFrame> Next() override {
     CapturedFrame f;
@@ -102,7 +103,7 @@ class CaptureSource : public FrameSource {
       // Behind: on to the frame due now, decoding nothing. The position is
       // the time of the frame last read (0 before the first), so the next
       // one is a frame later, and it is stale once the one after it is due.
-      const double now_ms = absl::ToDoubleMilliseconds(absl::Now() - start_);
+      const double now_ms = absl::ToDoubleMilliseconds(MonotonicNow() - start_);
       auto next_ms = [this] {
         return next_index_ == 0
                    ? 0.0
@@ -123,9 +124,9 @@ class CaptureSource : public FrameSource {
     if (file_) {
       f.time =
           start_ + absl::Milliseconds(capture_->get(cv::CAP_PROP_POS_MSEC));
-      if (real_time_) absl::SleepFor(f.time - absl::Now());
+      if (real_time_) absl::SleepFor(f.time - MonotonicNow());
     } else {
-      f.time = absl::Now();
+      f.time = MonotonicNow();
     }
     return f;
   }

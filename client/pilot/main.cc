@@ -34,6 +34,7 @@
 #include "client/pilot/sim_world.h"
 #include "client/pilot/udp_aqua_link.h"
 #include "client/results_log.h"
+#include "common/clock.h"
 #include "common/json.h"
 #include "common/proto_time.h"
 #include "grpcpp/grpcpp.h"
@@ -139,7 +140,7 @@ absl::Status Run() {
           brain.OnSessionOpened(opened.resumed());
         }
         events.Event(
-            absl::Now(), "session_opened",
+            MonotonicNow(), "session_opened",
             absl::StrCat(
                 "\"session\":", JsonString(opened.session().session_id()),
                 ",\"resumed\":", opened.resumed() ? "true" : "false"));
@@ -149,10 +150,10 @@ absl::Status Run() {
           MutexLock lock(&brain_mu);
           brain.OnLinkDropped();
         }
-        events.Failure(absl::Now(), "link_dropped", why);
+        events.Failure(MonotonicNow(), "link_dropped", why);
       },
       [&events](const absl::Status& why) {
-        events.Failure(absl::Now(), "connect_failed", why);
+        events.Failure(MonotonicNow(), "connect_failed", why);
       });
 
   const std::string& source = config.camera().source();

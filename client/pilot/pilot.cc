@@ -10,6 +10,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/time/clock.h"
+#include "common/clock.h"
 #include "common/json.h"
 #include "common/proto_time.h"
 #include "opencv2/imgcodecs.hpp"
@@ -144,24 +145,24 @@ absl::StatusOr<LiveSummary> RunLive(
   const absl::Duration period = absl::Seconds(1.0 / config.control_rate_hz());
 
   std::thread control([&] {
-    absl::Time next = absl::Now();
+    absl::Time next = MonotonicNow();
     int failures = 0;
     while (!done.load()) {
       AquaCommand command;
       {
         MutexLock lock(&mu);
-        command = controller.Tick(absl::Now());
+        command = controller.Tick(MonotonicNow());
       }
       if (absl::Status s = link.Send(command); !s.ok()) {
         // Logged once per run of failures, not at 20 Hz.
         if (failures++ == 0) {
-          log.Failure(absl::Now(), "link_error", s);
+          log.Failure(MonotonicNow(), "link_error", s);
         }
       } else {
         failures = 0;
       }
       next += period;
-      const absl::Time now = absl::Now();
+      const absl::Time now = MonotonicNow();
       if (next < now) next = now;  // Late: do not burst to catch up.
       absl::SleepFor(next - now);
     }
@@ -169,7 +170,7 @@ absl::StatusOr<LiveSummary> RunLive(
     AquaCommand hover;
     {
       MutexLock lock(&mu);
-      hover = controller.Stop(absl::Now());
+      hover = controller.Stop(MonotonicNow());
     }
     link.Send(hover).IgnoreError();
   });
@@ -186,7 +187,7 @@ absl::StatusOr<LiveSummary> RunLive(
     absl::StatusOr<client::CapturedFrame> captured = source.Next();
     if (absl::IsOutOfRange(captured.status())) break;
     if (absl::IsDataLoss(captured.status())) {
-      log.Failure(absl::Now(), "frame_skipped", captured.status());
+      log.Failure(MonotonicNow(), "frame_skipped", captured.status());
       continue;
     }
     if (!captured.ok()) {
@@ -204,7 +205,7 @@ absl::StatusOr<LiveSummary> RunLive(
                                           captured->index, *result);
           !s.ok()) {
         // The robot flies on; the file is what failed. Said once.
-        log.Failure(absl::Now(), "results_error", s);
+        log.Failure(MonotonicNow(), "results_error", s);
         results_ok = false;
       }
     }
@@ -216,7 +217,7 @@ absl::StatusOr<LiveSummary> RunLive(
     double interval;
     {
       MutexLock lock(&mu);
-      controller.OnResult(*result, absl::Now());
+      controller.OnResult(*result, MonotonicNow());
       activity = controller.activity();
       interval = controller.parameters().Get("snapshot_interval_s");
     }

@@ -8,6 +8,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
+#include "common/clock.h"
 
 namespace diverlink::pilot {
 
@@ -37,7 +38,9 @@ SessionLink::SessionLink(std::shared_ptr<grpc::Channel> channel,
       backoff_(policy.initial) {}
 
 absl::Status SessionLink::Connect() {
-  const absl::Time now = absl::Now();
+  // Retries are paced by the clock that does not step; gRPC's deadlines
+  // are wall-clock time points.
+  const absl::Time now = MonotonicNow();
   if (now < next_attempt_) {
     return absl::UnavailableError(
         absl::StrCat("link to diverlinkd down; next attempt in ",
@@ -54,7 +57,7 @@ absl::Status SessionLink::Connect() {
           absl::StrCat("cannot reach diverlinkd within ",
                        absl::FormatDuration(policy_.open_timeout)));
   if (channel_->WaitForConnected(
-          absl::ToChronoTime(now + policy_.open_timeout))) {
+          absl::ToChronoTime(absl::Now() + policy_.open_timeout))) {
     stream = client::SessionStream::Open(*stub_, open_);
   }
   if (!stream.ok()) {
@@ -83,7 +86,7 @@ absl::StatusOr<v1::FrameResult> SessionLink::Send(const v1::Frame& frame) {
   absl::StatusOr<v1::FrameResult> result = stream_->Send(frame);
   if (!result.ok()) {
     stream_.reset();
-    next_attempt_ = absl::Now() + backoff_;
+    next_attempt_ = MonotonicNow() + backoff_;
     if (on_dropped_) on_dropped_(result.status());
   }
   return result;
