@@ -98,6 +98,10 @@ absl::Status ApplyConfigFile(const std::string& path, ServerOptions& result) {
     options.max_preview_fps = config.max_preview_fps();
   if (config.has_shutdown_grace())
     options.shutdown_grace = FromProto(config.shutdown_grace());
+  if (config.has_keepalive_time())
+    options.keepalive_time = FromProto(config.keepalive_time());
+  if (config.has_keepalive_timeout())
+    options.keepalive_timeout = FromProto(config.keepalive_timeout());
   if (config.has_diver_model())
     options.diver_model = Resolve(dir, config.diver_model());
   if (config.has_perception_threads()) {
@@ -202,6 +206,13 @@ absl::Status ValidateOptions(const ServerOptions& o) {
     return bad("tls.client_ca_file: needs the server's cert_file and key_file");
   if (o.shutdown_grace < absl::ZeroDuration())
     return bad("shutdown_grace: must be >= 0");
+  // gRPC takes milliseconds as an int.
+  for (const auto& [name, d] : {std::pair{"keepalive_time", o.keepalive_time},
+                                {"keepalive_timeout", o.keepalive_timeout}}) {
+    if (d < absl::Milliseconds(1) || d > absl::Hours(24))
+      return bad(absl::StrCat(name, ": must be in [1 ms, 24 h], got ",
+                              absl::FormatDuration(d)));
+  }
   return absl::OkStatus();
 }
 

@@ -42,6 +42,8 @@ struct ServerOptions {
   int max_preview_side = 640;
   float max_preview_fps = 5;
   absl::Duration shutdown_grace = absl::Seconds(5);
+  absl::Duration keepalive_time = absl::Seconds(10);
+  absl::Duration keepalive_timeout = absl::Seconds(10);
   // A detector_model.proto description; empty: the built-in diver model.
   std::string diver_model;
   int perception_threads = 1;

@@ -135,7 +135,7 @@ include(pilot_links.cmake)
 diverlink_test(pilot_io_test pilot_io_test.cc diverlink_pilot diverlink_test_support)
 diverlink_test(sim_aqua_test sim_aqua_test.cc diverlink_sim)
 diverlink_test(pilot_session_link_test pilot_session_link_test.cc diverlink_pilot diverlink_test_support)
-add_dependencies(pilot_session_link_test diverlinkd)
+add_dependencies(pilot_session_link_test diverlinkd diverlink-impair)
 diverlink_test(pilot_live_test pilot_live_test.cc diverlink_sim diverlink_test_support absl::strings)
 add_dependencies(pilot_live_test diverlinkd diverlink-pilot diverlink-impair)
 diverlink_test(pilot_closed_loop_test pilot_closed_loop_test.cc diverlink_pilot diverlink_test_support

@@ -47,6 +47,8 @@ TEST(OptionsTest, ShippedExampleConfigHoldsTheBuiltInDefaults) {
   EXPECT_EQ(from_file.max_preview_side, defaults.max_preview_side);
   EXPECT_EQ(from_file.max_preview_fps, defaults.max_preview_fps);
   EXPECT_EQ(from_file.shutdown_grace, defaults.shutdown_grace);
+  EXPECT_EQ(from_file.keepalive_time, defaults.keepalive_time);
+  EXPECT_EQ(from_file.keepalive_timeout, defaults.keepalive_timeout);
   EXPECT_EQ(from_file.diver_model, defaults.diver_model);
   EXPECT_EQ(from_file.perception_threads, defaults.perception_threads);
   EXPECT_EQ(from_file.analysis_slots, defaults.analysis_slots);
@@ -165,6 +167,18 @@ TEST(OptionsTest, BadValuesAreNamedWithTheFile) {
   s = ApplyConfigFile(ConfigFile("box_tracker { min_hits: 0 }\n"), options);
   EXPECT_THAT(std::string(s.message()),
               HasSubstr("setting box_tracker: min_hits must be 1-100"));
+
+  s = ApplyConfigFile(ConfigFile("keepalive_time { seconds: 0 }\n"), options);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(s.message()),
+              HasSubstr("setting keepalive_time: must be in [1 ms, 24 h], "
+                        "got 0"));
+  EXPECT_EQ(options.keepalive_time, ServerOptions().keepalive_time);
+  s = ApplyConfigFile(ConfigFile("keepalive_timeout { seconds: 100000 }\n"),
+                      options);
+  EXPECT_THAT(std::string(s.message()),
+              HasSubstr("setting keepalive_timeout: must be in [1 ms, 24 h], "
+                        "got 27h46m40s"));
 
   EXPECT_EQ(ApplyConfigFile("/nonexistent.textproto", options).code(),
             absl::StatusCode::kNotFound);

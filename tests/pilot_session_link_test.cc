@@ -3,15 +3,22 @@
 // The pilot's session link against a real diverlinkd: a dropped stream is
 // reopened under the same session id and the server resumes the decoder
 // where it was; while the server is gone, sends fail fast instead of
-// stalling the camera loop.
+// stalling the camera loop, and a server that stops answering, or a robot
+// whose connection went silent, costs seconds, not minutes.
 
+#include <signal.h>
+
+#include <fstream>
 #include <map>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
 #include "client/pilot/session_link.h"
 #include "client/session_stream.h"
+#include "common/mutex.h"
 #include "gmock/gmock.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
@@ -156,6 +163,153 @@ TEST(PilotSessionLinkTest, FailedOpensAreToldOncePerReason) {
             .ok());
   EXPECT_THAT(told, ::testing::ElementsAre(absl::StatusCode::kUnavailable));
   EXPECT_TRUE(holder.Close().ok());
+  EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
+}
+
+// A DiverLink service that opens every session and then never answers a
+// frame, as a hung server (or one behind a half-open connection) does. It
+// gives up after a minute, so that a pilot without a result timeout fails
+// the test rather than hanging it.
+class HungService final : public v1::DiverLink::Service {
+ public:
+  grpc::Status StreamSession(
+      grpc::ServerContext* context,
+      grpc::ServerReaderWriter<v1::StreamSessionResponse,
+                               v1::StreamSessionRequest>* stream) override {
+    v1::StreamSessionRequest request;
+    if (!stream->Read(&request)) return grpc::Status::OK;
+    v1::StreamSessionResponse response;
+    response.mutable_opened()->mutable_session()->set_session_id(
+        request.open().session_id());
+    stream->Write(response);
+    const absl::Time give_up = absl::Now() + absl::Minutes(1);
+    while (!context->IsCancelled() && absl::Now() < give_up) {
+      absl::SleepFor(absl::Milliseconds(10));
+    }
+    {
+      MutexLock lock(&mu_);
+      ++streams_ended_;
+      cancelled_ += context->IsCancelled();
+    }
+    return grpc::Status::OK;
+  }
+
+  // Streams that ended, and how many of them the client cancelled.
+  int streams_ended() {
+    MutexLock lock(&mu_);
+    return streams_ended_;
+  }
+  int cancelled() {
+    MutexLock lock(&mu_);
+    return cancelled_;
+  }
+
+ private:
+  Mutex mu_;
+  int streams_ended_ = 0;
+  int cancelled_ = 0;
+};
+
+// A server that stops answering drops the stream after result_timeout, as
+// a broken link does, and the next send reopens the session: the camera
+// loop is held up for the timeout, not until TCP gives up.
+TEST(PilotSessionLinkTest, AResultThatNeverComesDropsTheStream) {
+  HungService service;
+  int port = 0;
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(),
+                           &port);
+  builder.RegisterService(&service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  ASSERT_NE(server, nullptr);
+  ReconnectPolicy policy;
+  policy.initial = absl::Milliseconds(1);
+  policy.result_timeout = absl::Milliseconds(300) * testing::kSlowdown;
+  int opens = 0;
+  std::vector<absl::Status> drops;
+  {
+    SessionLink link(
+        grpc::CreateChannel(absl::StrCat("127.0.0.1:", port),
+                            grpc::InsecureChannelCredentials()),
+        Open("aqua-hung"), policy,
+        [&opens](const v1::SessionOpened&) { ++opens; },
+        [&drops](const absl::Status& s) { drops.push_back(s); });
+    for (uint64_t seq : {1u, 2u}) {
+      auto r = link.Send(TokenFrame(seq, v1::GESTURE_ZERO, v1::GESTURE_ZERO));
+      EXPECT_EQ(r.status().code(), absl::StatusCode::kDeadlineExceeded)
+          << r.status();
+      EXPECT_THAT(std::string(r.status().message()),
+                  ::testing::HasSubstr("no result from diverlinkd within"));
+      EXPECT_FALSE(link.connected());
+      absl::SleepFor(absl::Milliseconds(5));
+    }
+    EXPECT_EQ(opens, 2);  // The second send reopened the session.
+    EXPECT_EQ(link.reconnects(), 1);
+    ASSERT_EQ(drops.size(), 2u);
+    EXPECT_EQ(drops[0].code(), absl::StatusCode::kDeadlineExceeded);
+  }
+  server->Shutdown();
+  EXPECT_EQ(service.streams_ended(), 2);
+  EXPECT_EQ(service.cancelled(), 2);
+}
+
+// The robot loses power mid-dive: its connection goes silent without a
+// close (here the proxy between robot and server is frozen with SIGSTOP).
+// The restarted pilot's first open, which does not take over, is refused
+// while the old stream looks attached; the server's keepalive pings then
+// find the old connection dead, the session detaches, and the restarted
+// pilot gets it back, decoder and all, seconds later rather than when TCP
+// gives up.
+TEST(PilotSessionLinkTest, ARestartedPilotGetsItsSessionBackOnceThePingsFail) {
+  const std::string config = testing::MakeTempDir() + "/diverlinkd.textproto";
+  std::ofstream(config) << "keepalive_time { nanos: 500000000 }\n"
+                           "keepalive_timeout { nanos: 500000000 }\n";
+  auto server = testing::ServerProcess::Start({"--config=" + config});
+  ASSERT_TRUE(server.ok()) << server.status();
+  auto proxy = testing::ServerProcess::StartProgram(
+      std::string(DIVERLINK_BINARY_DIR) + "/tests/diverlink-impair",
+      {"--target=" + (*server)->address(), "--latency_ms=0", "--jitter_ms=0",
+       "--rate_kbit=0", "--cut_every_s=0"});
+  ASSERT_TRUE(proxy.ok()) << proxy.status();
+  ReconnectPolicy policy;
+  policy.initial = absl::Milliseconds(100);
+  policy.max = absl::Milliseconds(200);
+  auto before = std::make_unique<SessionLink>(
+      grpc::CreateChannel((*proxy)->address(),
+                          grpc::InsecureChannelCredentials()),
+      Open("aqua-reboot"), policy, nullptr, nullptr);
+  for (uint64_t seq : {1u, 2u}) {
+    auto r = before->Send(TokenFrame(seq, v1::GESTURE_ZERO, v1::GESTURE_ZERO));
+    ASSERT_TRUE(r.ok()) << r.status();
+  }
+  ASSERT_EQ(kill((*proxy)->pid(), SIGSTOP), 0);
+
+  std::vector<absl::Status> refusals;
+  std::vector<bool> opened;  // `resumed` of each open.
+  SessionLink after(
+      grpc::CreateChannel((*server)->address(),
+                          grpc::InsecureChannelCredentials()),
+      Open("aqua-reboot"), policy,
+      [&opened](const v1::SessionOpened& o) { opened.push_back(o.resumed()); },
+      nullptr, [&refusals](const absl::Status& s) { refusals.push_back(s); });
+  absl::StatusOr<v1::FrameResult> r = absl::UnknownError("not sent");
+  const absl::Time give_up = absl::Now() + absl::Seconds(20);
+  for (uint64_t seq = 3; !r.ok() && absl::Now() < give_up; ++seq) {
+    r = after.Send(TokenFrame(seq, v1::GESTURE_FIVE, v1::GESTURE_FIVE));
+    if (!r.ok()) absl::SleepFor(absl::Milliseconds(50));
+  }
+  ASSERT_TRUE(r.ok()) << "still refused after 20 s: " << r.status();
+  ASSERT_FALSE(refusals.empty());
+  EXPECT_EQ(refusals[0].code(), absl::StatusCode::kAlreadyExists)
+      << refusals[0];
+  EXPECT_THAT(opened, ::testing::ElementsAre(true));
+  ASSERT_EQ(r->decoder().accepted_tokens_size(), 1);
+  EXPECT_EQ(r->decoder().accepted_tokens(0).name(), "STOP");
+
+  // The old link's stream ends once its proxy is gone.
+  (*proxy)->Kill();
+  before.reset();
+  EXPECT_TRUE(after.Close().ok());
   EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
 }
 

@@ -52,9 +52,11 @@ absl::Status ValidatePilotConfig(const PilotConfig& c) {
     return absl::InvalidArgumentError("server.address is empty");
   }
   if (!Positive(c.server().reconnect_initial()) ||
-      !Positive(c.server().reconnect_max())) {
+      !Positive(c.server().reconnect_max()) ||
+      !Positive(c.server().result_timeout())) {
     return absl::InvalidArgumentError(
-        "server.reconnect_initial and server.reconnect_max must be positive");
+        "server.reconnect_initial, server.reconnect_max and "
+        "server.result_timeout must be positive");
   }
   if (!(c.control_rate_hz() > 0 && c.control_rate_hz() <= 1000)) {
     return absl::InvalidArgumentError(absl::StrCat(

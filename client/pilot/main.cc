@@ -123,6 +123,7 @@ absl::Status Run() {
   ReconnectPolicy policy;
   policy.initial = FromProto(config.server().reconnect_initial());
   policy.max = FromProto(config.server().reconnect_max());
+  policy.result_timeout = FromProto(config.server().result_timeout());
   PilotLog& events = **log;
   Controller& brain = **controller;
   auto channel = client::OpenChannel(

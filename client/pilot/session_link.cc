@@ -35,7 +35,44 @@ SessionLink::SessionLink(std::shared_ptr<grpc::Channel> channel,
       on_opened_(std::move(on_opened)),
       on_dropped_(std::move(on_dropped)),
       on_failed_(std::move(on_failed)),
-      backoff_(policy.initial) {}
+      backoff_(policy.initial) {
+  if (policy_.result_timeout != absl::InfiniteDuration()) {
+    stall_watch_ = std::thread([this] { WatchForStalls(); });
+  }
+}
+
+SessionLink::~SessionLink() {
+  {
+    MutexLock lock(&mu_);
+    stopping_ = true;
+  }
+  if (stall_watch_.joinable()) stall_watch_.join();
+}
+
+void SessionLink::WatchForStalls() {
+  MutexLock lock(&mu_);
+  while (!stopping_) {
+    if (sending_ == nullptr) {
+      mu_.Await([this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+        return stopping_ || sending_ != nullptr;
+      });
+      continue;
+    }
+    // Woken by the end of this send or the start of a later one (whose
+    // deadline is later), the loop looks again.
+    const client::SessionStream* watched = sending_;
+    const absl::Duration left = send_deadline_ - MonotonicNow();
+    if (left <= absl::ZeroDuration()) {
+      sending_->Cancel();
+      send_cancelled_ = true;
+      sending_ = nullptr;
+      continue;
+    }
+    mu_.AwaitWithTimeout([this, watched]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(
+                             mu_) { return stopping_ || sending_ != watched; },
+                         left);
+  }
+}
 
 absl::Status SessionLink::Connect() {
   // Retries are paced by the clock that does not step; gRPC's deadlines
@@ -83,7 +120,25 @@ absl::StatusOr<v1::FrameResult> SessionLink::Send(const v1::Frame& frame) {
   if (!stream_) {
     if (absl::Status s = Connect(); !s.ok()) return s;
   }
+  {
+    MutexLock lock(&mu_);
+    sending_ = stream_.get();
+    send_deadline_ = MonotonicNow() + policy_.result_timeout;
+    send_cancelled_ = false;
+  }
   absl::StatusOr<v1::FrameResult> result = stream_->Send(frame);
+  {
+    MutexLock lock(&mu_);
+    sending_ = nullptr;
+    // A result that beat the cancel by a hair is dropped with the stream:
+    // the stream is cancelled either way.
+    if (send_cancelled_) {
+      result = absl::DeadlineExceededError(
+          absl::StrCat("no result from diverlinkd within ",
+                       absl::FormatDuration(policy_.result_timeout),
+                       "; the stream was cancelled"));
+    }
+  }
   if (!result.ok()) {
     stream_.reset();
     next_attempt_ = MonotonicNow() + backoff_;

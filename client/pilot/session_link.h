@@ -3,10 +3,11 @@
 // The pilot's session with diverlinkd, kept up across dropped links: a
 // broken stream is reopened under the same session id (taking it over from
 // a half-open one), so the server resumes the decoder where it was. Retries
-// back off exponentially; while the link is down Send fails fast, so the
-// camera loop never stalls (and the controller's watchdog hovers).
+// back off exponentially; while the link is down Send fails fast, and a
+// result that does not come in time drops the stream, so the camera loop
+// never stalls for long (and the controller's watchdog hovers).
 //
-// Not thread-safe.
+// Not thread-safe. (A thread of its own cancels an overdue send.)
 
 #ifndef DIVERLINK_CLIENT_PILOT_SESSION_LINK_H_
 #define DIVERLINK_CLIENT_PILOT_SESSION_LINK_H_
@@ -14,12 +15,14 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <thread>
 
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
 #include "client/connection.h"
 #include "client/pilot/pilot_config.pb.h"
 #include "client/session_stream.h"
+#include "common/mutex.h"
 #include "diverlink/v1/diverlink.grpc.pb.h"
 
 namespace diverlink::pilot {
@@ -29,6 +32,10 @@ struct ReconnectPolicy {
   absl::Duration max = absl::Seconds(5);
   // How long one attempt to open the stream may take.
   absl::Duration open_timeout = absl::Seconds(2);
+  // How long a frame's result may take before the stream counts as dead
+  // and is cancelled: a server that hangs, or a connection gone half-open,
+  // otherwise blocks the send until TCP gives up, minutes later.
+  absl::Duration result_timeout = absl::Seconds(5);
 };
 
 // Channel arguments that hold gRPC's own reconnect backoff to `policy`'s
@@ -51,11 +58,16 @@ class SessionLink {
   SessionLink(std::shared_ptr<grpc::Channel> channel, v1::OpenSession open,
               const ReconnectPolicy& policy, OpenedCallback on_opened,
               DroppedCallback on_dropped, FailedCallback on_failed = nullptr);
+  SessionLink(const SessionLink&) = delete;
+  SessionLink& operator=(const SessionLink&) = delete;
+  ~SessionLink();
 
   // Sends one frame and returns its result. UNAVAILABLE (at once) while the
   // link is down and the next retry is not due; the error of the attempt
-  // when a retry fails; a broken stream is reported and dropped. A frame
-  // result's own non-OK status (a bad frame) is a result, not an error.
+  // when a retry fails; DEADLINE_EXCEEDED when the result took longer than
+  // the policy's result_timeout; a broken or overdue stream is reported
+  // and dropped. A frame result's own non-OK status (a bad frame) is a
+  // result, not an error.
   absl::StatusOr<v1::FrameResult> Send(const v1::Frame& frame);
 
   bool connected() const { return stream_ != nullptr; }
@@ -69,6 +81,8 @@ class SessionLink {
 
  private:
   absl::Status Connect();
+  // The stall watch's thread: cancels `sending_` at `send_deadline_`.
+  void WatchForStalls();
 
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::DiverLink::Stub> stub_;
@@ -83,6 +97,16 @@ class SessionLink {
   absl::Duration backoff_;
   absl::Time next_attempt_ = absl::InfinitePast();
   int opens_ = 0;
+
+  // Between Send and the stall watch.
+  Mutex mu_;
+  // The stream a Send waits on (null between sends) and when its result is
+  // due, on MonotonicNow()'s clock.
+  client::SessionStream* sending_ ABSL_GUARDED_BY(mu_) = nullptr;
+  absl::Time send_deadline_ ABSL_GUARDED_BY(mu_);
+  bool send_cancelled_ ABSL_GUARDED_BY(mu_) = false;
+  bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  std::thread stall_watch_;
 };
 
 // The session `config` asks for: its id, robot and camera, the pipelines
