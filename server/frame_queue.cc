@@ -14,7 +14,7 @@ bool Droppable(const Arrival& a) {
 
 }  // namespace
 
-void FrameQueue::Push(Arrival arrival) {
+bool FrameQueue::Push(Arrival arrival) {
   MutexLock lock(&mu_);
   auto room = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     return closed_ || abandoned_ ||
@@ -22,12 +22,13 @@ void FrameQueue::Push(Arrival arrival) {
            std::any_of(waiting_.begin(), waiting_.end(), Droppable);
   };
   mu_.Await(room);
-  if (closed_ || abandoned_) return;
+  if (closed_ || abandoned_) return false;
   if (static_cast<int>(waiting_.size()) >= capacity_) {
     waiting_.erase(std::find_if(waiting_.begin(), waiting_.end(), Droppable));
     ++dropped_;
   }
   waiting_.push_back(std::move(arrival));
+  return true;
 }
 
 void FrameQueue::Close() {
@@ -35,10 +36,13 @@ void FrameQueue::Close() {
   closed_ = true;
 }
 
-void FrameQueue::Abandon() {
+uint32_t FrameQueue::Abandon() {
   MutexLock lock(&mu_);
   abandoned_ = true;
+  const auto lost = static_cast<uint32_t>(waiting_.size()) + dropped_;
   waiting_.clear();
+  dropped_ = 0;
+  return lost;
 }
 
 bool FrameQueue::Pop(Arrival& out, uint32_t& dropped) {

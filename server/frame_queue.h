@@ -36,14 +36,16 @@ class FrameQueue {
   FrameQueue& operator=(const FrameQueue&) = delete;
 
   // Queues `arrival`, dropping the oldest waiting image frame when full;
-  // waits for room when nothing waiting may be dropped. Ignored once closed
-  // or abandoned.
-  void Push(Arrival arrival);
+  // waits for room when nothing waiting may be dropped. Once closed or
+  // abandoned, keeps nothing and returns false.
+  bool Push(Arrival arrival);
 
   // No more requests will come: Pop drains what waits, then returns false.
   void Close();
-  // Nobody pops any more: Push returns at once and keeps nothing.
-  void Abandon();
+  // Nobody pops any more: Push returns at once and keeps nothing. Returns
+  // how many requests were never handed out: those waiting and those
+  // dropped since the last Pop, which no result will report.
+  uint32_t Abandon();
 
   // Waits for the oldest waiting request. False once closed and empty.
   // `dropped` is the number dropped since the previous Pop.

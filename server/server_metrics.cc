@@ -64,7 +64,8 @@ ServerMetrics::ServerMetrics(std::function<SessionCounts()> sessions,
                                kFramesProcessedHelp, {{"status", "rejected"}})),
       dropped_(registry_.AddCounter(
           "diverlink_frames_dropped_total",
-          "Frames dropped unprocessed because a newer one was waiting.")),
+          "Frames dropped unprocessed: a newer one was waiting, or the stream "
+          "ended first.")),
       instructions_(registry_.AddCounter("diverlink_instructions_total",
                                          "Complete instructions decoded.")),
       frames_with_diver_(registry_.AddCounter(

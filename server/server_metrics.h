@@ -43,6 +43,9 @@ class ServerMetrics {
   void FrameReceived() { frames_received_.Increment(); }
   // A result is about to be sent.
   void RecordResult(const v1::FrameResult& result);
+  // Frames taken off the wire that no result will report (a stream that
+  // ended with frames waiting).
+  void FramesDropped(uint32_t n) { dropped_.Increment(n); }
 
   // The text exposition of every series.
   std::string Render() const { return registry_.Render(); }

@@ -170,12 +170,14 @@ grpc::Status DiverLinkService::StreamSession(
   // transport (frame_queue.h).
   FrameQueue frames(analysis_defaults_.frame_queue_size);
   std::atomic<bool> stop_reading{false};
+  uint32_t pushed_too_late = 0;  // The reader's until it is joined.
   std::thread reader([&] {
     v1::StreamSessionRequest next;
     while (stream->Read(&next)) {
       if (stop_reading.load()) break;
       metrics_.FrameReceived();
-      frames.Push(Arrival{std::move(next), absl::Now()});
+      if (!frames.Push(Arrival{std::move(next), absl::Now()}))
+        ++pushed_too_late;
       next.Clear();
     }
     frames.Close();
@@ -194,6 +196,7 @@ grpc::Status DiverLinkService::StreamSession(
       session.ProcessFrame(arrival.request.frame(), arrival.received, dropped,
                            *result);
     } else {
+      session.CountDropped(dropped);
       result->Clear();
       result->set_dropped_frames(dropped);
       result->mutable_status()->set_code(grpc::StatusCode::INVALID_ARGUMENT);
@@ -213,9 +216,14 @@ grpc::Status DiverLinkService::StreamSession(
   // The reader ends at the client's next message or half-close; a client
   // that is gone is cancelled so that its Read returns now.
   stop_reading.store(true);
-  frames.Abandon();
+  uint32_t never_processed = frames.Abandon();
   if (!writing) context->TryCancel();
   reader.join();
+  never_processed += pushed_too_late;
+  if (never_processed > 0) {
+    session.CountDropped(never_processed);
+    metrics_.FramesDropped(never_processed);
+  }
   registry_.Detach(*attachment, absl::Now());
   LOG_INFO("stream of session ", session.id(), " ended",
            context->IsCancelled() ? " (cancelled)" : "");

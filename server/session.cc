@@ -681,6 +681,12 @@ std::optional<fsm::GesturePair> Session::RecognizeGestures(
   return perception::TokenOf(*hands);
 }
 
+void Session::CountDropped(uint32_t n) {
+  MutexLock lock(&mu_);
+  stats_.set_frames_received(stats_.frames_received() + n);
+  stats_.set_frames_dropped(stats_.frames_dropped() + n);
+}
+
 void Session::AdvanceSessionTime(absl::Time capture_time) {
   // The trackers' and the decoder's clock must not go back. Holding it at
   // the last time until the robot's clock caught up (NTP correcting a bad

@@ -105,6 +105,12 @@ class Session {
   const std::string& robot_id() const { return robot_.robot_id(); }
   const std::string& owner() const { return owner_; }
 
+  // Counts `n` frames of a stream that were taken off the wire and never
+  // processed, whose drop no frame's result reports (dropped before a
+  // message that was not a frame, or waiting when the stream ended), as
+  // received and dropped.
+  void CountDropped(uint32_t n);
+
   // Processes one frame into `result` (cleared first); `dropped_before`
   // frames of the stream were dropped unprocessed since the previous one.
   // A bad frame gets a non-OK result status and changes no decoder state.

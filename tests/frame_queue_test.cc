@@ -2,7 +2,8 @@
 //
 // The stream's input queue: image frames beyond capacity drop the oldest
 // waiting one and count it; token-only frames are never dropped, the
-// pusher waits for room instead; abandoning unblocks a waiting pusher.
+// pusher waits for room instead; abandoning unblocks a waiting pusher and
+// counts what was never handed out.
 
 #include "server/frame_queue.h"
 
@@ -73,11 +74,25 @@ TEST(FrameQueueTest, TokenFramesWaitForRoomAndAbandonReleasesThem) {
   EXPECT_EQ(out.request.frame().sequence(), 2u);
   EXPECT_EQ(dropped, 0u);
 
-  // Nobody pops any more: a full queue must not hold the reader forever.
+  // Nobody pops any more: a full queue must not hold the reader forever,
+  // and what it kept is counted, not lost.
   queue.Push(Frame(3, false));
-  std::thread blocked([&] { queue.Push(Frame(4, false)); });
-  queue.Abandon();
+  std::atomic<bool> kept{true};
+  std::thread blocked([&] { kept = queue.Push(Frame(4, false)); });
+  absl::SleepFor(absl::Milliseconds(20));
+  EXPECT_EQ(queue.Abandon(), 1u);  // Frame 3; frame 4 was never queued.
   blocked.join();
+  EXPECT_FALSE(kept.load());
+  EXPECT_FALSE(queue.Push(Frame(5, true)));
+}
+
+// A stream that ends with frames waiting, some already dropped for newer
+// ones, reports all of them: no result will.
+TEST(FrameQueueTest, AbandonCountsWaitingAndUnreportedDrops) {
+  FrameQueue queue(2);
+  for (uint64_t s = 1; s <= 5; ++s) ASSERT_TRUE(queue.Push(Frame(s, true)));
+  EXPECT_EQ(queue.Abandon(), 5u);  // 4 and 5 waiting, 1-3 dropped.
+  EXPECT_EQ(queue.Abandon(), 0u);
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 
 #include <httplib.h>
 
+#include <fstream>
 #include <regex>
 #include <string>
 #include <vector>
@@ -14,6 +15,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
+#include "absl/time/clock.h"
 #include "client/scripted_session.h"
 #include "client/session_stream.h"
 #include "gmock/gmock.h"
@@ -109,9 +111,14 @@ std::string Jpeg() {
 
 class MetricsEndpointTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    auto server = testing::ServerProcess::Start(
-        {"--metrics_listen=127.0.0.1:0", "--log_format=json"});
+  void SetUp() override { StartServer({}); }
+
+  // (Re)starts the server with `args` besides the metrics and log flags.
+  void StartServer(std::vector<std::string> args) {
+    args.push_back("--metrics_listen=127.0.0.1:0");
+    args.push_back("--log_format=json");
+    server_.reset();
+    auto server = testing::ServerProcess::Start(args);
     ASSERT_TRUE(server.ok()) << server.status();
     server_ = *std::move(server);
     std::smatch match;
@@ -240,6 +247,57 @@ TEST_F(MetricsEndpointTest, CountsWhatAStreamDid) {
   EXPECT_EQ(Sample(after, "diverlink_sessions{state=\"attached\"}") +
                 Sample(after, "diverlink_sessions{state=\"detached\"}"),
             1);
+}
+
+// A robot that vanishes mid-burst leaves frames queued and drops no result
+// reported: every frame taken off the wire is still accounted for, in the
+// metrics and in the session's counters alike.
+TEST_F(MetricsEndpointTest, FramesLeftQueuedWhenAStreamEndsCountAsDropped) {
+  // A queue of 8, so that frames still wait when the server sees the robot
+  // gone.
+  const std::string config = testing::MakeTempDir() + "/diverlinkd.textproto";
+  std::ofstream(config) << "frame_queue_size: 8\n";
+  StartServer({"--config=" + config});
+  v1::OpenSession open;
+  open.set_session_id("vanished");
+  auto stream = client::SessionStream::Open(*stub_, open);
+  ASSERT_TRUE(stream.ok()) << stream.status();
+  // A camera far faster than the CNNs, its results never read, gone while
+  // frames still wait behind the one being analysed.
+  const std::string jpeg = Jpeg();
+  for (uint64_t sequence = 1; sequence <= 200; ++sequence) {
+    v1::Frame frame;
+    frame.set_sequence(sequence);
+    frame.mutable_image()->set_encoding(v1::Image::JPEG);
+    frame.mutable_image()->set_data(jpeg);
+    ASSERT_TRUE((*stream)->Write(frame));
+    absl::SleepFor(absl::Milliseconds(2));
+  }
+  (*stream)->Cancel();
+  stream->reset();
+
+  // Once the handler has ended (the session detached), nothing is in
+  // flight.
+  v1::Session session;
+  for (int i = 0; i < 500; ++i) {
+    grpc::ClientContext context;
+    v1::GetSessionRequest request;
+    request.set_name("sessions/vanished");
+    ASSERT_TRUE(stub_->GetSession(&context, request, &session).ok());
+    if (session.state() == v1::Session::DETACHED) break;
+    absl::SleepFor(absl::Milliseconds(20));
+  }
+  ASSERT_EQ(session.state(), v1::Session::DETACHED);
+  const std::string page = Scrape();
+  const double received = Sample(page, "diverlink_frames_received_total");
+  const double dropped = Sample(page, "diverlink_frames_dropped_total");
+  const double processed =
+      Sample(page, "diverlink_frames_processed_total{status=\"ok\"}") +
+      Sample(page, "diverlink_frames_processed_total{status=\"rejected\"}");
+  EXPECT_GT(received, 0);
+  EXPECT_EQ(received, processed + dropped);
+  EXPECT_EQ(session.stats().frames_received(), received);
+  EXPECT_EQ(session.stats().frames_dropped(), dropped);
 }
 
 TEST_F(MetricsEndpointTest, OnlyMetricsIsServed) {
