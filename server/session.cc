@@ -724,7 +724,7 @@ void Session::FillDecoderState(v1::DecoderState& out) const {
 
 absl::StatusOr<uint64_t> Session::Attach(std::function<void()> cancel,
                                          bool take_over) {
-  MutexLock lock(&mu_);
+  MutexLock lock(&attach_mu_);
   if (closed_)
     return absl::NotFoundError(absl::StrCat("session ", id_, " was closed"));
   if (attached_token_ != 0) {
@@ -739,7 +739,7 @@ absl::StatusOr<uint64_t> Session::Attach(std::function<void()> cancel,
     if (cancel_stream_) cancel_stream_();
   }
   if (expire_time_ != absl::InfiniteFuture() || attached_token_ != 0) {
-    stats_.set_reconnects(stats_.reconnects() + 1);
+    ++reconnects_;
   }
   const uint64_t token = next_token_++;
   attached_token_ = token;
@@ -750,7 +750,7 @@ absl::StatusOr<uint64_t> Session::Attach(std::function<void()> cancel,
 }
 
 void Session::Detach(uint64_t token, absl::Time now, absl::Duration ttl) {
-  MutexLock lock(&mu_);
+  MutexLock lock(&attach_mu_);
   if (attached_token_ != token) return;
   attached_token_ = 0;
   attached_.store(false);
@@ -759,7 +759,7 @@ void Session::Detach(uint64_t token, absl::Time now, absl::Duration ttl) {
 }
 
 bool Session::Expired(absl::Time now) const {
-  MutexLock lock(&mu_);
+  MutexLock lock(&attach_mu_);
   return closed_ || (attached_token_ == 0 && now >= expire_time_);
 }
 
@@ -767,6 +767,7 @@ void Session::Close() {
   std::vector<std::shared_ptr<WatchQueue>> watchers;
   {
     MutexLock lock(&mu_);
+    MutexLock attach_lock(&attach_mu_);
     closed_ = true;
     // Under the lock, as in Attach.
     if (cancel_stream_) cancel_stream_();
@@ -844,7 +845,7 @@ absl::StatusOr<std::shared_ptr<WatchQueue>> Session::AddWatcher(
       settings->jpeg_quality = static_cast<int>(preview->jpeg_quality());
   }
   MutexLock lock(&mu_);
-  if (closed_)
+  if (MutexLock attach_lock(&attach_mu_); closed_)
     return absl::NotFoundError(absl::StrCat("session ", id_, " was closed"));
   if (static_cast<int>(watchers_.size()) >= max_watchers_) {
     return absl::ResourceExhaustedError(
@@ -866,8 +867,6 @@ void Session::Snapshot(v1::Session& out) const {
   MutexLock lock(&mu_);
   out.set_name(absl::StrCat("sessions/", id_));
   out.set_session_id(id_);
-  out.set_state(attached_token_ != 0 ? v1::Session::ATTACHED
-                                     : v1::Session::DETACHED);
   *out.mutable_robot() = robot_;
   *out.mutable_pipelines() = pipelines_;
   v1::DecoderConfig* dc = out.mutable_decoder_config();
@@ -879,10 +878,16 @@ void Session::Snapshot(v1::Session& out) const {
   if (last_frame_time_ != absl::InfinitePast()) {
     ToProto(last_frame_time_, *out.mutable_last_frame_time());
   }
-  if (attached_token_ == 0 && expire_time_ != absl::InfiniteFuture()) {
-    ToProto(expire_time_, *out.mutable_expire_time());
-  }
   *out.mutable_stats() = stats_;
+  {
+    MutexLock attach_lock(&attach_mu_);
+    out.set_state(attached_token_ != 0 ? v1::Session::ATTACHED
+                                       : v1::Session::DETACHED);
+    if (attached_token_ == 0 && expire_time_ != absl::InfiniteFuture()) {
+      ToProto(expire_time_, *out.mutable_expire_time());
+    }
+    out.mutable_stats()->set_reconnects(reconnects_);
+  }
   const uint64_t processed = stats_.frames_received() - stats_.frames_dropped();
   if (processed > 0) {
     ToProto(latency_sum_ / static_cast<int64_t>(processed),

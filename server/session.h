@@ -118,6 +118,10 @@ class Session {
   void ProcessFrame(const v1::Frame& frame, absl::Time received,
                     uint32_t dropped_before, v1::FrameResult& result);
 
+  // Attaching, detaching and expiry take a lock of their own, never held
+  // through a frame, so that the registry, which asks them under its lock,
+  // never waits on a session's decode and inference.
+  //
   // Attaches a stream; `cancel` ends it when another stream takes over or the
   // session is closed. Returns a token for Detach, or ALREADY_EXISTS when a
   // stream is attached and `take_over` is false.
@@ -216,13 +220,18 @@ class Session {
   v1::SessionStats stats_ ABSL_GUARDED_BY(mu_);
   absl::Duration latency_sum_ ABSL_GUARDED_BY(mu_);
 
-  uint64_t attached_token_ ABSL_GUARDED_BY(mu_) = 0;  // 0: detached.
-  std::atomic<bool> attached_{false};  // attached_token_ != 0, for attached().
-  uint64_t next_token_ ABSL_GUARDED_BY(mu_) = 1;
-  std::function<void()> cancel_stream_ ABSL_GUARDED_BY(mu_);
-  absl::Time expire_time_ ABSL_GUARDED_BY(mu_) = absl::InfiniteFuture();
-  bool closed_ ABSL_GUARDED_BY(mu_) = false;
   std::vector<std::shared_ptr<WatchQueue>> watchers_ ABSL_GUARDED_BY(mu_);
+
+  // Which stream holds the session. Taken after mu_ when both are.
+  mutable Mutex attach_mu_ ABSL_ACQUIRED_AFTER(mu_);
+  uint64_t attached_token_ ABSL_GUARDED_BY(attach_mu_) = 0;  // 0: detached.
+  std::atomic<bool> attached_{false};  // attached_token_ != 0, for attached().
+  uint64_t next_token_ ABSL_GUARDED_BY(attach_mu_) = 1;
+  std::function<void()> cancel_stream_ ABSL_GUARDED_BY(attach_mu_);
+  absl::Time expire_time_ ABSL_GUARDED_BY(attach_mu_) = absl::InfiniteFuture();
+  uint32_t reconnects_ ABSL_GUARDED_BY(attach_mu_) = 0;
+  // Set under mu_ too, so that AddWatcher (holding mu_) sees it settled.
+  bool closed_ ABSL_GUARDED_BY(attach_mu_) = false;
 };
 
 }  // namespace diverlink::server

@@ -300,6 +300,52 @@ TEST_F(MetricsEndpointTest, FramesLeftQueuedWhenAStreamEndsCountAsDropped) {
   EXPECT_EQ(session.stats().frames_dropped(), dropped);
 }
 
+// Opening a session asks every other one whether it expired. That must not
+// wait for a frame another robot's session is analysing (a 4096 x 4096
+// image takes a quarter of a second to decode alone): here the open comes
+// back while the frame is still in flight, so no frame is processed yet.
+// (The counters are lock-free: a scrape waits on no session.)
+TEST_F(MetricsEndpointTest, AnOpenDoesNotWaitForAnotherSessionsFrame) {
+  v1::OpenSession busy;
+  busy.set_session_id("busy");
+  auto stream = client::SessionStream::Open(*stub_, busy);
+  ASSERT_TRUE(stream.ok()) << stream.status();
+  cv::Mat big(4096, 4096, CV_8UC3, cv::Scalar(90, 120, 60));
+  std::vector<uchar> png;
+  cv::imencode(".png", big, png, {cv::IMWRITE_PNG_COMPRESSION, 9});
+  for (uint64_t sequence = 1; sequence <= 2; ++sequence) {
+    v1::Frame frame;
+    frame.set_sequence(sequence);
+    frame.mutable_image()->set_encoding(v1::Image::PNG);
+    frame.mutable_image()->set_data(png.data(), png.size());
+    ASSERT_TRUE((*stream)->Write(frame));
+  }
+  absl::SleepFor(absl::Milliseconds(50));  // The first is being decoded.
+
+  // Without pipelines of its own to build, so that the open is quick in
+  // every build.
+  v1::OpenSession other;
+  other.set_session_id("newcomer");
+  other.mutable_pipelines()->set_diver_detector(v1::DIVER_DETECTOR_NONE);
+  other.mutable_pipelines()->set_gesture_recognizer(
+      v1::GESTURE_RECOGNIZER_NONE);
+  auto opened = client::SessionStream::Open(*stub_, other);
+  ASSERT_TRUE(opened.ok()) << opened.status();
+  const std::string page = Scrape();
+  EXPECT_EQ(Sample(page, "diverlink_frames_received_total"), 2);
+  EXPECT_EQ(Sample(page, "diverlink_frames_processed_total{status=\"ok\"}"), 0)
+      << "the open waited for the busy session's frame";
+
+  v1::FrameResult result;
+  for (int i = 0; i < 2; ++i) {
+    ASSERT_TRUE((*stream)->Read(result));
+    EXPECT_EQ(result.status().code(), 0) << result.status().message();
+    EXPECT_EQ(result.image_width(), 4096u);
+  }
+  EXPECT_TRUE((*stream)->Finish().ok());
+  EXPECT_TRUE((*opened)->Finish().ok());
+}
+
 TEST_F(MetricsEndpointTest, OnlyMetricsIsServed) {
   auto response = http_->Get("/");
   ASSERT_TRUE(response);
