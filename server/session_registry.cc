@@ -82,20 +82,45 @@ absl::StatusOr<SessionRegistry::Attachment> SessionRegistry::Open(
   // closed, their watchers told, after the lock is released, as Reap does:
   // merely dropped, a watcher holding one would wait on it forever.
   ClosedAtScopeExit freed;
-  MutexLock lock(&mu_);
-  ReapLocked(now, freed.sessions);
   std::string id = open.session_id();
-  if (!id.empty()) {
-    auto it = sessions_.find(id);
-    if (it != sessions_.end()) {
-      if (absl::Status s = admit(it->second.get()); !s.ok()) return s;
-      auto token = it->second->Attach(std::move(cancel), open.take_over());
-      if (!token.ok()) return token.status();
-      return Attachment{it->second, *token, /*resumed=*/true};
+  {
+    MutexLock lock(&mu_);
+    ReapLocked(now, freed.sessions);
+    if (id.empty()) id = NewId();
+    if (auto it = sessions_.find(id); it != sessions_.end()) {
+      return Resume(it->second, open, admit, std::move(cancel));
     }
-  } else {
-    id = NewId();
+    if (absl::Status s = CheckRoomFor(owner, admit); !s.ok()) return s;
   }
+  // Built outside the lock: a session's pipelines take tens of ms when the
+  // cache has none to lend, and every other open, list and reap would wait.
+  auto session = Session::Create(id, open, defaults_, now, owner);
+  if (!session.ok()) return session.status();
+  MutexLock lock(&mu_);
+  // Another open of the same id may have got in meanwhile: this one then
+  // finds its session, as it would have a moment later. The one built here
+  // gives its pipelines back to the cache.
+  if (auto it = sessions_.find(id); it != sessions_.end()) {
+    return Resume(it->second, open, admit, std::move(cancel));
+  }
+  if (absl::Status s = CheckRoomFor(owner, admit); !s.ok()) return s;
+  auto token = (*session)->Attach(std::move(cancel), false);
+  if (!token.ok()) return token.status();
+  sessions_.emplace(id, *session);
+  return Attachment{*session, *token, /*resumed=*/false};
+}
+
+absl::StatusOr<SessionRegistry::Attachment> SessionRegistry::Resume(
+    const std::shared_ptr<Session>& session, const v1::OpenSession& open,
+    const Admission& admit, std::function<void()> cancel) {
+  if (absl::Status s = admit(session.get()); !s.ok()) return s;
+  auto token = session->Attach(std::move(cancel), open.take_over());
+  if (!token.ok()) return token.status();
+  return Attachment{session, *token, /*resumed=*/true};
+}
+
+absl::Status SessionRegistry::CheckRoomFor(const std::string& owner,
+                                           const Admission& admit) {
   if (absl::Status s = admit(nullptr); !s.ok()) return s;
   if (static_cast<int>(sessions_.size()) >= max_sessions_) {
     return absl::ResourceExhaustedError(absl::StrCat(
@@ -113,12 +138,7 @@ absl::StatusOr<SessionRegistry::Attachment> SessionRegistry::Open(
           "); close one or wait for a detached one to expire"));
     }
   }
-  auto session = Session::Create(id, open, defaults_, now, owner);
-  if (!session.ok()) return session.status();
-  auto token = (*session)->Attach(std::move(cancel), false);
-  if (!token.ok()) return token.status();
-  sessions_.emplace(id, *session);
-  return Attachment{*session, *token, /*resumed=*/false};
+  return absl::OkStatus();
 }
 
 void SessionRegistry::Detach(const Attachment& attachment, absl::Time now) {

@@ -81,6 +81,15 @@ class SessionRegistry {
 
  private:
   std::string NewId() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Attaches to the live `session` an open names, once `admit` allows it.
+  absl::StatusOr<Attachment> Resume(const std::shared_ptr<Session>& session,
+                                    const v1::OpenSession& open,
+                                    const Admission& admit,
+                                    std::function<void()> cancel)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // OK when `admit` allows a new session for `owner` and the caps have room.
+  absl::Status CheckRoomFor(const std::string& owner, const Admission& admit)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void ReapLocked(absl::Time now, std::vector<std::shared_ptr<Session>>& freed)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 

@@ -152,6 +152,7 @@ add_dependencies(batch_test diverlinkd diverlink-pilot diverlink-batch diverlink
 diverlink_test(mutex_test mutex_test.cc diverlink_common)
 diverlink_test(clock_test clock_test.cc diverlink_common)
 diverlink_test(frame_queue_test frame_queue_test.cc diverlink_server)
+diverlink_test(session_registry_test session_registry_test.cc diverlink_server)
 diverlink_test(analysis_gate_test analysis_gate_test.cc diverlink_server)
 diverlink_test(pipeline_cache_test pipeline_cache_test.cc diverlink_server)
 
