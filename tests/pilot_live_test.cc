@@ -94,10 +94,12 @@ std::string ReadAll(const std::string& path) {
 // The robot's end of the UDP link: every command the pilot sent, in order.
 class UdpRobot {
  public:
-  UdpRobot() : sock_(socket(AF_INET, SOCK_DGRAM, 0)) {
+  // On `port` (0: any free one).
+  explicit UdpRobot(int port = 0) : sock_(socket(AF_INET, SOCK_DGRAM, 0)) {
     sockaddr_in addr{};
     addr.sin_family = AF_INET;
     addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    addr.sin_port = htons(static_cast<uint16_t>(port));
     socklen_t len = sizeof(addr);
     ok_ = sock_ >= 0 &&
           bind(sock_, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0 &&
@@ -109,6 +111,7 @@ class UdpRobot {
   ~UdpRobot() { close(sock_); }
 
   bool ok() const { return ok_; }
+  int port() const { return port_; }
   std::string LinkFlag() const {
     return absl::StrCat("--link=udp:127.0.0.1:", port_);
   }
@@ -199,6 +202,43 @@ TEST(PilotLiveTest, PlaysAFolderAndCommandsAtTheControlRate) {
   const std::string text = ReadAll(log);
   EXPECT_THAT(text, HasSubstr("\"event\":\"session_opened\""));
   EXPECT_THAT(text, HasSubstr("\"task\":\"FOLLOW\""));
+  EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
+}
+
+// A robot bridge that is not listening yet: the kernel refuses every
+// other datagram (reporting the ICMP refusal on the send after it), which
+// was logged at 10 Hz. It is one outage, said once, and its end is said
+// once the bridge takes commands.
+TEST(PilotLiveTest, ARobotBridgeThatIsNotListeningYetIsSaidOnce) {
+  const std::string frames = RenderedFolder(50);  // 5 s of camera.
+  ASSERT_FALSE(frames.empty());
+  int port = 0;
+  {
+    UdpRobot gone;  // Takes a free port and gives it back.
+    ASSERT_TRUE(gone.ok());
+    port = gone.port();
+  }
+  auto server = testing::ServerProcess::Start({});
+  ASSERT_TRUE(server.ok()) << server.status();
+  const std::string log = testing::MakeTempDir() + "/pilot.jsonl";
+  PilotRun pilot({"--server=" + (*server)->address(), "--camera=dir:" + frames,
+                  absl::StrCat("--link=udp:127.0.0.1:", port),
+                  "--session_id=late-bridge", "--log=" + log, "--quiet",
+                  CameraRate()});
+  // The bridge comes up once the pilot has failed to reach it.
+  while (!pilot.done() && Count(ReadAll(log), "link_error") == 0) {
+    absl::SleepFor(absl::Milliseconds(20));
+  }
+  UdpRobot robot(port);
+  ASSERT_TRUE(robot.ok());
+  while (!pilot.done()) robot.Receive();
+  const testing::ExitResult& exit = pilot.Join();
+  ASSERT_EQ(exit.exit_code, 0) << exit.log;
+  const std::string text = ReadAll(log);
+  EXPECT_EQ(Count(text, "\"event\":\"link_error\""), 1) << text;
+  EXPECT_THAT(text, HasSubstr("Connection refused"));
+  EXPECT_EQ(Count(text, "\"event\":\"link_recovered\""), 1) << text;
+  EXPECT_FALSE(robot.commands.empty());
   EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
 }
 

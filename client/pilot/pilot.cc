@@ -2,6 +2,7 @@
 
 #include "client/pilot/pilot.h"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <thread>
@@ -146,7 +147,14 @@ absl::StatusOr<LiveSummary> RunLive(
 
   std::thread control([&] {
     absl::Time next = MonotonicNow();
-    int failures = 0;
+    // Link failures are logged once per outage, not at 20 Hz. An outage
+    // ends after a second of good sends: a UDP bridge that is not
+    // listening fails every other send (the kernel reports the refusal on
+    // the send after it), and each of those must not count as a new one.
+    const int good_sends_to_recover =
+        std::max(1, static_cast<int>(config.control_rate_hz()));
+    int failed_sends = 0;  // In this outage; 0: none.
+    int good_sends = 0;    // Since the outage's last failure.
     while (!done.load()) {
       AquaCommand command;
       {
@@ -154,12 +162,12 @@ absl::StatusOr<LiveSummary> RunLive(
         command = controller.Tick(MonotonicNow());
       }
       if (absl::Status s = link.Send(command); !s.ok()) {
-        // Logged once per run of failures, not at 20 Hz.
-        if (failures++ == 0) {
-          log.Failure(MonotonicNow(), "link_error", s);
-        }
-      } else {
-        failures = 0;
+        if (failed_sends++ == 0) log.Failure(MonotonicNow(), "link_error", s);
+        good_sends = 0;
+      } else if (failed_sends > 0 && ++good_sends >= good_sends_to_recover) {
+        log.Event(MonotonicNow(), "link_recovered",
+                  absl::StrCat("\"failed_sends\":", failed_sends));
+        failed_sends = 0;
       }
       next += period;
       const absl::Time now = MonotonicNow();
