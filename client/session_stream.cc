@@ -23,6 +23,14 @@ void RouteToSession(grpc::ClientContext& context,
 absl::StatusOr<std::unique_ptr<SessionStream>> SessionStream::Open(
     v1::DiverLink::Stub& stub, const v1::OpenSession& open,
     absl::Duration deadline) {
+  std::unique_ptr<SessionStream> s = Start(stub, open, deadline);
+  if (absl::Status status = s->AwaitOpened(); !status.ok()) return status;
+  return s;
+}
+
+std::unique_ptr<SessionStream> SessionStream::Start(v1::DiverLink::Stub& stub,
+                                                    const v1::OpenSession& open,
+                                                    absl::Duration deadline) {
   std::unique_ptr<SessionStream> s(new SessionStream());
   if (deadline != absl::InfiniteDuration()) {
     s->context_.set_deadline(absl::ToChronoTime(absl::Now() + deadline));
@@ -30,17 +38,21 @@ absl::StatusOr<std::unique_ptr<SessionStream>> SessionStream::Open(
   RouteToSession(s->context_, open.session_id());
   s->stream_ = stub.StreamSession(&s->context_);
   *s->request_.mutable_open() = open;
-  if (!s->stream_->Write(s->request_) || !s->stream_->Read(&s->response_)) {
-    absl::Status status = s->Finish();
+  return s;
+}
+
+absl::Status SessionStream::AwaitOpened() {
+  if (!stream_->Write(request_) || !stream_->Read(&response_)) {
+    absl::Status status = Finish();
     return status.ok() ? absl::UnavailableError(
                              "stream closed before the session opened")
                        : status;
   }
-  if (!s->response_.has_opened()) {
+  if (!response_.has_opened()) {
     return absl::InternalError("the server's first message was not `opened`");
   }
-  s->opened_ = s->response_.opened();
-  return s;
+  opened_ = response_.opened();
+  return absl::OkStatus();
 }
 
 SessionStream::~SessionStream() { Finish().IgnoreError(); }

@@ -25,6 +25,13 @@ class SessionStream {
   static absl::StatusOr<std::unique_ptr<SessionStream>> Open(
       v1::DiverLink::Stub& stub, const v1::OpenSession& open,
       absl::Duration deadline = absl::InfiniteDuration());
+  // Open in two steps, so that another thread may Cancel a stream whose
+  // server does not answer: Start begins the call and AwaitOpened sends
+  // `open` and waits for `opened`, returning what Open would.
+  static std::unique_ptr<SessionStream> Start(
+      v1::DiverLink::Stub& stub, const v1::OpenSession& open,
+      absl::Duration deadline = absl::InfiniteDuration());
+  absl::Status AwaitOpened();
 
   SessionStream(const SessionStream&) = delete;
   SessionStream& operator=(const SessionStream&) = delete;

@@ -166,22 +166,26 @@ TEST(PilotSessionLinkTest, FailedOpensAreToldOncePerReason) {
   EXPECT_EQ((*server)->Stop(), 0) << (*server)->Log();
 }
 
-// A DiverLink service that opens every session and then never answers a
-// frame, as a hung server (or one behind a half-open connection) does. It
-// gives up after a minute, so that a pilot without a result timeout fails
-// the test rather than hanging it.
+// A DiverLink service that opens every session (or, hung earlier, answers
+// no open) and then never answers a frame, as a hung server, or one behind
+// a half-open connection, does. It gives up after a minute, so that a
+// pilot without a timeout fails the test rather than hanging it.
 class HungService final : public v1::DiverLink::Service {
  public:
+  explicit HungService(bool answers_open) : answers_open_(answers_open) {}
+
   grpc::Status StreamSession(
       grpc::ServerContext* context,
       grpc::ServerReaderWriter<v1::StreamSessionResponse,
                                v1::StreamSessionRequest>* stream) override {
     v1::StreamSessionRequest request;
     if (!stream->Read(&request)) return grpc::Status::OK;
-    v1::StreamSessionResponse response;
-    response.mutable_opened()->mutable_session()->set_session_id(
-        request.open().session_id());
-    stream->Write(response);
+    if (answers_open_) {
+      v1::StreamSessionResponse response;
+      response.mutable_opened()->mutable_session()->set_session_id(
+          request.open().session_id());
+      stream->Write(response);
+    }
     const absl::Time give_up = absl::Now() + absl::Minutes(1);
     while (!context->IsCancelled() && absl::Now() < give_up) {
       absl::SleepFor(absl::Milliseconds(10));
@@ -205,16 +209,51 @@ class HungService final : public v1::DiverLink::Service {
   }
 
  private:
+  const bool answers_open_;
   Mutex mu_;
   int streams_ended_ = 0;
   int cancelled_ = 0;
 };
 
+// A server that listens, so the channel connects, but never answers:
+// without a bound on the open as well, the reopen after a dropped stream
+// would block there until TCP gave up.
+TEST(PilotSessionLinkTest, AnOpenThatIsNeverAnsweredFailsInTime) {
+  HungService service(/*answers_open=*/false);
+  int port = 0;
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(),
+                           &port);
+  builder.RegisterService(&service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  ASSERT_NE(server, nullptr);
+  ReconnectPolicy policy;
+  policy.open_timeout = absl::Milliseconds(300) * testing::kSlowdown;
+  std::vector<absl::Status> failures;
+  {
+    SessionLink link(
+        grpc::CreateChannel(absl::StrCat("127.0.0.1:", port),
+                            grpc::InsecureChannelCredentials()),
+        Open("aqua-unanswered"), policy, nullptr, nullptr,
+        [&failures](const absl::Status& s) { failures.push_back(s); });
+    auto r = link.Send(TokenFrame(1, v1::GESTURE_ZERO, v1::GESTURE_ZERO));
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kDeadlineExceeded)
+        << r.status();
+    EXPECT_THAT(std::string(r.status().message()),
+                ::testing::HasSubstr("did not answer the open within"));
+    EXPECT_FALSE(link.connected());
+  }
+  ASSERT_EQ(failures.size(), 1u);
+  server->Shutdown();
+  EXPECT_EQ(service.streams_ended(), 1);
+  EXPECT_EQ(service.cancelled(), 1);
+}
+
 // A server that stops answering drops the stream after result_timeout, as
 // a broken link does, and the next send reopens the session: the camera
 // loop is held up for the timeout, not until TCP gives up.
 TEST(PilotSessionLinkTest, AResultThatNeverComesDropsTheStream) {
-  HungService service;
+  HungService service(/*answers_open=*/true);
   int port = 0;
   grpc::ServerBuilder builder;
   builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(),
@@ -262,8 +301,13 @@ TEST(PilotSessionLinkTest, AResultThatNeverComesDropsTheStream) {
 // gives up.
 TEST(PilotSessionLinkTest, ARestartedPilotGetsItsSessionBackOnceThePingsFail) {
   const std::string config = testing::MakeTempDir() + "/diverlinkd.textproto";
-  std::ofstream(config) << "keepalive_time { nanos: 500000000 }\n"
-                           "keepalive_timeout { nanos: 500000000 }\n";
+  // 0.5 s each (longer in the sanitizer builds).
+  const int64_t ping_ms = 500 * testing::kSlowdown;
+  const std::string ping =
+      absl::StrCat("{ seconds: ", ping_ms / 1000,
+                   " nanos: ", ping_ms % 1000 * 1'000'000, " }\n");
+  std::ofstream(config) << "keepalive_time " << ping << "keepalive_timeout "
+                        << ping;
   auto server = testing::ServerProcess::Start({"--config=" + config});
   ASSERT_TRUE(server.ok()) << server.status();
   auto proxy = testing::ServerProcess::StartProgram(

@@ -35,43 +35,70 @@ SessionLink::SessionLink(std::shared_ptr<grpc::Channel> channel,
       on_opened_(std::move(on_opened)),
       on_dropped_(std::move(on_dropped)),
       on_failed_(std::move(on_failed)),
-      backoff_(policy.initial) {
-  if (policy_.result_timeout != absl::InfiniteDuration()) {
-    stall_watch_ = std::thread([this] { WatchForStalls(); });
-  }
-}
+      backoff_(policy.initial),
+      stall_watch_([this] { WatchForStalls(); }) {}
 
 SessionLink::~SessionLink() {
   {
     MutexLock lock(&mu_);
     stopping_ = true;
   }
-  if (stall_watch_.joinable()) stall_watch_.join();
+  stall_watch_.join();
+}
+
+void SessionLink::Arm(client::SessionStream* stream, absl::Duration timeout) {
+  MutexLock lock(&mu_);
+  watched_ = stream;
+  watch_deadline_ = MonotonicNow() + timeout;
+  cancelled_ = false;
+  ++arms_;
+}
+
+bool SessionLink::Disarm() {
+  MutexLock lock(&mu_);
+  watched_ = nullptr;
+  return cancelled_;
 }
 
 void SessionLink::WatchForStalls() {
   MutexLock lock(&mu_);
   while (!stopping_) {
-    if (sending_ == nullptr) {
+    if (watched_ == nullptr) {
       mu_.Await([this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-        return stopping_ || sending_ != nullptr;
+        return stopping_ || watched_ != nullptr;
       });
       continue;
     }
-    // Woken by the end of this send or the start of a later one (whose
-    // deadline is later), the loop looks again.
-    const client::SessionStream* watched = sending_;
-    const absl::Duration left = send_deadline_ - MonotonicNow();
+    const absl::Duration left = watch_deadline_ - MonotonicNow();
     if (left <= absl::ZeroDuration()) {
-      sending_->Cancel();
-      send_cancelled_ = true;
-      sending_ = nullptr;
+      // Thread-safe against the call blocked on it, which then fails.
+      watched_->Cancel();
+      cancelled_ = true;
+      watched_ = nullptr;
       continue;
     }
-    mu_.AwaitWithTimeout([this, watched]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(
-                             mu_) { return stopping_ || sending_ != watched; },
-                         left);
+    const uint64_t arm = arms_;
+    mu_.AwaitWithTimeout(
+        [this, arm]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+          return stopping_ || watched_ == nullptr || arms_ != arm;
+        },
+        left);
   }
+}
+
+absl::StatusOr<std::unique_ptr<client::SessionStream>>
+SessionLink::OpenStream() {
+  std::unique_ptr<client::SessionStream> stream =
+      client::SessionStream::Start(*stub_, open_);
+  Arm(stream.get(), policy_.open_timeout);
+  absl::Status opened = stream->AwaitOpened();
+  if (Disarm()) {
+    opened = absl::DeadlineExceededError(
+        absl::StrCat("diverlinkd did not answer the open within ",
+                     absl::FormatDuration(policy_.open_timeout)));
+  }
+  if (!opened.ok()) return opened;
+  return stream;
 }
 
 absl::Status SessionLink::Connect() {
@@ -87,15 +114,13 @@ absl::Status SessionLink::Connect() {
   // A stream that lost its link may still look attached to the server:
   // take the session over rather than be refused.
   open_.set_take_over(opens_ > 0);
-  // Bound the wait for a connection only; the stream itself then lives as
-  // long as the link does.
   absl::StatusOr<std::unique_ptr<client::SessionStream>> stream =
       absl::UnavailableError(
           absl::StrCat("cannot reach diverlinkd within ",
                        absl::FormatDuration(policy_.open_timeout)));
   if (channel_->WaitForConnected(
           absl::ToChronoTime(absl::Now() + policy_.open_timeout))) {
-    stream = client::SessionStream::Open(*stub_, open_);
+    stream = OpenStream();
   }
   if (!stream.ok()) {
     next_attempt_ = now + backoff_;
@@ -120,24 +145,15 @@ absl::StatusOr<v1::FrameResult> SessionLink::Send(const v1::Frame& frame) {
   if (!stream_) {
     if (absl::Status s = Connect(); !s.ok()) return s;
   }
-  {
-    MutexLock lock(&mu_);
-    sending_ = stream_.get();
-    send_deadline_ = MonotonicNow() + policy_.result_timeout;
-    send_cancelled_ = false;
-  }
+  Arm(stream_.get(), policy_.result_timeout);
   absl::StatusOr<v1::FrameResult> result = stream_->Send(frame);
-  {
-    MutexLock lock(&mu_);
-    sending_ = nullptr;
-    // A result that beat the cancel by a hair is dropped with the stream:
-    // the stream is cancelled either way.
-    if (send_cancelled_) {
-      result = absl::DeadlineExceededError(
-          absl::StrCat("no result from diverlinkd within ",
-                       absl::FormatDuration(policy_.result_timeout),
-                       "; the stream was cancelled"));
-    }
+  // A result that beat the cancel by a hair is dropped with the stream:
+  // the stream is cancelled either way.
+  if (Disarm()) {
+    result = absl::DeadlineExceededError(
+        absl::StrCat("no result from diverlinkd within ",
+                     absl::FormatDuration(policy_.result_timeout),
+                     "; the stream was cancelled"));
   }
   if (!result.ok()) {
     stream_.reset();
@@ -149,7 +165,13 @@ absl::StatusOr<v1::FrameResult> SessionLink::Send(const v1::Frame& frame) {
 
 absl::Status SessionLink::Close() {
   if (!stream_) return absl::OkStatus();
+  Arm(stream_.get(), policy_.result_timeout);
   absl::Status s = stream_->Finish();
+  if (Disarm()) {
+    s = absl::DeadlineExceededError(absl::StrCat(
+        "diverlinkd did not end the stream within ",
+        absl::FormatDuration(policy_.result_timeout), "; it was cancelled"));
+  }
   stream_.reset();
   return s;
 }

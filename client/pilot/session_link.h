@@ -7,7 +7,8 @@
 // result that does not come in time drops the stream, so the camera loop
 // never stalls for long (and the controller's watchdog hovers).
 //
-// Not thread-safe. (A thread of its own cancels an overdue send.)
+// Not thread-safe. (A thread of its own cancels an overdue open, send or
+// close.)
 
 #ifndef DIVERLINK_CLIENT_PILOT_SESSION_LINK_H_
 #define DIVERLINK_CLIENT_PILOT_SESSION_LINK_H_
@@ -30,7 +31,8 @@ namespace diverlink::pilot {
 struct ReconnectPolicy {
   absl::Duration initial = absl::Milliseconds(200);
   absl::Duration max = absl::Seconds(5);
-  // How long one attempt to open the stream may take.
+  // How long one attempt to open the stream may take: connecting, and the
+  // server's answer to the open.
   absl::Duration open_timeout = absl::Seconds(2);
   // How long a frame's result may take before the stream counts as dead
   // and is cancelled: a server that hangs, or a connection gone half-open,
@@ -76,12 +78,23 @@ class SessionLink {
   const std::string& session_id() const { return open_.session_id(); }
   int reconnects() const { return opens_ > 0 ? opens_ - 1 : 0; }
 
-  // Ends the stream cleanly (the session stays on the server until its TTL).
+  // Ends the stream cleanly (the session stays on the server until its TTL);
+  // a server that does not answer within the result timeout has it
+  // cancelled (DEADLINE_EXCEEDED).
   absl::Status Close();
 
  private:
   absl::Status Connect();
-  // The stall watch's thread: cancels `sending_` at `send_deadline_`.
+  // Starts a stream and waits for the server's `opened`, for at most the
+  // policy's open_timeout.
+  absl::StatusOr<std::unique_ptr<client::SessionStream>> OpenStream();
+
+  // The stall watch: a call on a stream that may block (the open, a frame,
+  // the close) is bracketed by Arm and Disarm, and the watch's thread
+  // cancels the stream when `timeout` passes in between. Disarm returns
+  // whether it did.
+  void Arm(client::SessionStream* stream, absl::Duration timeout);
+  bool Disarm();
   void WatchForStalls();
 
   std::shared_ptr<grpc::Channel> channel_;
@@ -98,13 +111,15 @@ class SessionLink {
   absl::Time next_attempt_ = absl::InfinitePast();
   int opens_ = 0;
 
-  // Between Send and the stall watch.
+  // Between the calls and the stall watch.
   Mutex mu_;
-  // The stream a Send waits on (null between sends) and when its result is
-  // due, on MonotonicNow()'s clock.
-  client::SessionStream* sending_ ABSL_GUARDED_BY(mu_) = nullptr;
-  absl::Time send_deadline_ ABSL_GUARDED_BY(mu_);
-  bool send_cancelled_ ABSL_GUARDED_BY(mu_) = false;
+  // The stream a call waits on (null: none) and when the call is overdue,
+  // on MonotonicNow()'s clock; arms_ counts Arm calls, so that the watch
+  // notices a re-arm on the same stream.
+  client::SessionStream* watched_ ABSL_GUARDED_BY(mu_) = nullptr;
+  absl::Time watch_deadline_ ABSL_GUARDED_BY(mu_);
+  uint64_t arms_ ABSL_GUARDED_BY(mu_) = 0;
+  bool cancelled_ ABSL_GUARDED_BY(mu_) = false;
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   std::thread stall_watch_;
 };
