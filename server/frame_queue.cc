@@ -36,10 +36,14 @@ void FrameQueue::Close() {
   closed_ = true;
 }
 
-uint32_t FrameQueue::Abandon() {
+FrameQueue::Unanswered FrameQueue::Abandon() {
   MutexLock lock(&mu_);
   abandoned_ = true;
-  const auto lost = static_cast<uint32_t>(waiting_.size()) + dropped_;
+  Unanswered lost;
+  lost.frames = dropped_;
+  for (const Arrival& a : waiting_) {
+    ++(a.request.has_frame() ? lost.frames : lost.other_messages);
+  }
   waiting_.clear();
   dropped_ = 0;
   return lost;

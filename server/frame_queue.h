@@ -42,10 +42,14 @@ class FrameQueue {
 
   // No more requests will come: Pop drains what waits, then returns false.
   void Close();
-  // Nobody pops any more: Push returns at once and keeps nothing. Returns
-  // how many requests were never handed out: those waiting and those
-  // dropped since the last Pop, which no result will report.
-  uint32_t Abandon();
+  // What Abandon discarded that no result will report: frames waiting or
+  // dropped since the last Pop, and other messages waiting.
+  struct Unanswered {
+    uint32_t frames = 0;
+    uint32_t other_messages = 0;
+  };
+  // Nobody pops any more: Push returns at once and keeps nothing.
+  Unanswered Abandon();
 
   // Waits for the oldest waiting request. False once closed and empty.
   // `dropped` is the number dropped since the previous Pop.

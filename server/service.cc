@@ -170,14 +170,18 @@ grpc::Status DiverLinkService::StreamSession(
   // transport (frame_queue.h).
   FrameQueue frames(analysis_defaults_.frame_queue_size);
   std::atomic<bool> stop_reading{false};
-  uint32_t pushed_too_late = 0;  // The reader's until it is joined.
+  // Taken off the wire after the queue was abandoned; the reader's until
+  // it is joined.
+  FrameQueue::Unanswered pushed_too_late;
   std::thread reader([&] {
     v1::StreamSessionRequest next;
     while (stream->Read(&next)) {
       if (stop_reading.load()) break;
       metrics_.FrameReceived();
-      if (!frames.Push(Arrival{std::move(next), absl::Now()}))
-        ++pushed_too_late;
+      const bool frame = next.has_frame();
+      if (!frames.Push(Arrival{std::move(next), absl::Now()})) {
+        ++(frame ? pushed_too_late.frames : pushed_too_late.other_messages);
+      }
       next.Clear();
     }
     frames.Close();
@@ -216,14 +220,14 @@ grpc::Status DiverLinkService::StreamSession(
   // The reader ends at the client's next message or half-close; a client
   // that is gone is cancelled so that its Read returns now.
   stop_reading.store(true);
-  uint32_t never_processed = frames.Abandon();
+  FrameQueue::Unanswered unanswered = frames.Abandon();
   if (!writing) context->TryCancel();
   reader.join();
-  never_processed += pushed_too_late;
-  if (never_processed > 0) {
-    session.CountDropped(never_processed);
-    metrics_.FramesDropped(never_processed);
-  }
+  unanswered.frames += pushed_too_late.frames;
+  unanswered.other_messages += pushed_too_late.other_messages;
+  // The session counts frames; the metrics every message off the wire.
+  if (unanswered.frames > 0) session.CountDropped(unanswered.frames);
+  metrics_.FramesDropped(unanswered.frames + unanswered.other_messages);
   registry_.Detach(*attachment, absl::Now());
   LOG_INFO("stream of session ", session.id(), " ended",
            context->IsCancelled() ? " (cancelled)" : "");

@@ -692,10 +692,20 @@ void Session::AdvanceSessionTime(absl::Time capture_time) {
   // the last time until the robot's clock caught up (NTP correcting a bad
   // RTC, or one garbage timestamp far ahead) froze it for the step's
   // length: coasting tracks never expired and the decoder never abandoned.
-  // Re-basing keeps it running at the robot's pace from where it was.
+  // A second frame behind in a row confirms a step, and re-bases the
+  // clock to run on from where it was at the robot's pace. One frame
+  // behind alone is held at the last time: re-basing on it (a driver's
+  // zero timestamp once) would throw every later frame decades ahead.
   const absl::Time shifted = capture_time + capture_offset_;
-  if (shifted < session_time_) capture_offset_ += session_time_ - shifted;
-  session_time_ = std::max(session_time_, shifted);
+  if (shifted >= session_time_) {
+    session_time_ = shifted;
+    behind_ = false;
+  } else if (!behind_) {
+    behind_ = true;
+  } else {
+    capture_offset_ += session_time_ - shifted;
+    behind_ = false;
+  }
 }
 
 void Session::RecordFrameRate(absl::Time received) {

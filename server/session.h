@@ -209,9 +209,10 @@ class Session {
   std::optional<uint64_t> last_sequence_ ABSL_GUARDED_BY(mu_);
   // The session's clock: capture times shifted by capture_offset_, which
   // grows whenever the robot's clock steps back, so that this clock never
-  // goes back and keeps running from where it was (SessionTime).
+  // goes back and keeps running from where it was (AdvanceSessionTime).
   absl::Time session_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   absl::Duration capture_offset_ ABSL_GUARDED_BY(mu_);
+  bool behind_ ABSL_GUARDED_BY(mu_) = false;  // The last frame was behind.
   absl::Time last_frame_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   std::string pending_reset_text_ ABSL_GUARDED_BY(mu_);
   bool pending_reset_ ABSL_GUARDED_BY(mu_) = false;

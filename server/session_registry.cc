@@ -97,6 +97,7 @@ absl::StatusOr<SessionRegistry::Attachment> SessionRegistry::Open(
   auto session = Session::Create(id, open, defaults_, now, owner);
   if (!session.ok()) return session.status();
   MutexLock lock(&mu_);
+  ReapLocked(now, freed.sessions);
   // Another open of the same id may have got in meanwhile: this one then
   // finds its session, as it would have a moment later. The one built here
   // gives its pipelines back to the cache.

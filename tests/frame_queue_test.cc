@@ -80,7 +80,8 @@ TEST(FrameQueueTest, TokenFramesWaitForRoomAndAbandonReleasesThem) {
   std::atomic<bool> kept{true};
   std::thread blocked([&] { kept = queue.Push(Frame(4, false)); });
   absl::SleepFor(absl::Milliseconds(20));
-  EXPECT_EQ(queue.Abandon(), 1u);  // Frame 3; frame 4 was never queued.
+  // Frame 3; frame 4 was never queued.
+  EXPECT_EQ(queue.Abandon().frames, 1u);
   blocked.join();
   EXPECT_FALSE(kept.load());
   EXPECT_FALSE(queue.Push(Frame(5, true)));
@@ -91,8 +92,24 @@ TEST(FrameQueueTest, TokenFramesWaitForRoomAndAbandonReleasesThem) {
 TEST(FrameQueueTest, AbandonCountsWaitingAndUnreportedDrops) {
   FrameQueue queue(2);
   for (uint64_t s = 1; s <= 5; ++s) ASSERT_TRUE(queue.Push(Frame(s, true)));
-  EXPECT_EQ(queue.Abandon(), 5u);  // 4 and 5 waiting, 1-3 dropped.
-  EXPECT_EQ(queue.Abandon(), 0u);
+  FrameQueue::Unanswered lost = queue.Abandon();
+  EXPECT_EQ(lost.frames, 5u);  // 4 and 5 waiting, 1-3 dropped.
+  EXPECT_EQ(lost.other_messages, 0u);
+  lost = queue.Abandon();
+  EXPECT_EQ(lost.frames + lost.other_messages, 0u);
+}
+
+// A message that is not a frame (a second `open`) is no frame of the
+// session's, but it came off the wire all the same.
+TEST(FrameQueueTest, AbandonCountsOtherMessagesApart) {
+  FrameQueue queue(2);
+  ASSERT_TRUE(queue.Push(Frame(1, true)));
+  Arrival open;
+  open.request.mutable_open()->set_session_id("again");
+  ASSERT_TRUE(queue.Push(std::move(open)));
+  const FrameQueue::Unanswered lost = queue.Abandon();
+  EXPECT_EQ(lost.frames, 1u);
+  EXPECT_EQ(lost.other_messages, 1u);
 }
 
 }  // namespace

@@ -446,9 +446,35 @@ TEST_F(ServerTest, AClockSteppedBackKeepsTheSessionsTimeRunning) {
     }
   }
   // Abandoned once more than 2 s of the new clock have passed since STOP:
-  // the first stepped-back frame takes STOP's last frame's session time, so
-  // frame 21 is the first past 2 s.
-  EXPECT_THAT(abandoned, ElementsAre("21: STOP"));
+  // the first two stepped-back frames (one alone is not yet a step) take
+  // STOP's last frame's session time, so frame 22 is the first past 2 s.
+  EXPECT_THAT(abandoned, ElementsAre("22: STOP"));
+}
+
+// One frame stamped behind the rest (a driver's zero timestamp, once) is
+// not a step of the robot's clock: it takes the last frame's time, and the
+// frames after it keep theirs. Re-based on it, they would be 56 years
+// ahead, and the partial instruction abandoned.
+TEST_F(ServerTest, OneFrameStampedInThePastIsHeldNotFollowed) {
+  auto stream = Open("clock-outlier", 3);
+  ASSERT_NE(stream, nullptr);
+  FrameMaker maker;
+  ASSERT_THAT(SendAll(*stream, maker.Sign({kStop}, 3)), IsEmpty());
+  v1::Frame zero = maker.Next(nullptr);
+  zero.mutable_capture_time()->Clear();  // 1970-01-01.
+  ASSERT_THAT(SendAll(*stream, {zero}), IsEmpty());
+  std::vector<v1::Frame> hover = maker.Sign({kHover}, 3);
+  absl::StatusOr<v1::FrameResult> r;
+  for (const v1::Frame& f : hover) {
+    r = stream->Send(f);
+    ASSERT_TRUE(r.ok()) << r.status();
+    for (const v1::DecoderEvent& e : r->events()) {
+      EXPECT_NE(e.kind(), v1::DecoderEvent::INSTRUCTION_ABANDONED)
+          << e.partial_text();
+    }
+  }
+  ASSERT_EQ(r->decoder().accepted_tokens_size(), 2);
+  EXPECT_EQ(r->decoder().accepted_tokens(1).name(), "HOVER");
 }
 
 TEST_F(ServerTest, RealImagesAreDecodedWithTheirSize) {
