@@ -260,7 +260,7 @@ TEST_F(MetricsEndpointTest, FramesLeftQueuedWhenAStreamEndsCountAsDropped) {
   StartServer({"--config=" + config});
   v1::OpenSession open;
   open.set_session_id("vanished");
-  auto stream = client::SessionStream::Open(*stub_, open);
+  auto stream = client::SessionStream::Open(*stub_, open, absl::Seconds(60));
   ASSERT_TRUE(stream.ok()) << stream.status();
   // A camera far faster than the CNNs, its results never read, gone while
   // frames still wait behind the one being analysed.
@@ -308,7 +308,7 @@ TEST_F(MetricsEndpointTest, FramesLeftQueuedWhenAStreamEndsCountAsDropped) {
 TEST_F(MetricsEndpointTest, AnOpenDoesNotWaitForAnotherSessionsFrame) {
   v1::OpenSession busy;
   busy.set_session_id("busy");
-  auto stream = client::SessionStream::Open(*stub_, busy);
+  auto stream = client::SessionStream::Open(*stub_, busy, absl::Seconds(60));
   ASSERT_TRUE(stream.ok()) << stream.status();
   cv::Mat big(4096, 4096, CV_8UC3, cv::Scalar(90, 120, 60));
   std::vector<uchar> png;
@@ -329,19 +329,21 @@ TEST_F(MetricsEndpointTest, AnOpenDoesNotWaitForAnotherSessionsFrame) {
   other.mutable_pipelines()->set_diver_detector(v1::DIVER_DETECTOR_NONE);
   other.mutable_pipelines()->set_gesture_recognizer(
       v1::GESTURE_RECOGNIZER_NONE);
-  auto opened = client::SessionStream::Open(*stub_, other);
+  auto opened = client::SessionStream::Open(*stub_, other, absl::Seconds(60));
   ASSERT_TRUE(opened.ok()) << opened.status();
   const std::string page = Scrape();
   EXPECT_EQ(Sample(page, "diverlink_frames_received_total"), 2);
   EXPECT_EQ(Sample(page, "diverlink_frames_processed_total{status=\"ok\"}"), 0)
       << "the open waited for the busy session's frame";
 
+  // Frame 2 is answered; frame 1 too, unless it was still waiting when
+  // frame 2 came (then dropped for it).
   v1::FrameResult result;
-  for (int i = 0; i < 2; ++i) {
-    ASSERT_TRUE((*stream)->Read(result));
+  do {
+    ASSERT_TRUE((*stream)->Read(result)) << (*stream)->Finish();
     EXPECT_EQ(result.status().code(), 0) << result.status().message();
     EXPECT_EQ(result.image_width(), 4096u);
-  }
+  } while (result.sequence() < 2);
   EXPECT_TRUE((*stream)->Finish().ok());
   EXPECT_TRUE((*opened)->Finish().ok());
 }
