@@ -336,13 +336,17 @@ TEST(PilotSessionLinkTest, ARestartedPilotGetsItsSessionBackOnceThePingsFail) {
       Open("aqua-reboot"), policy,
       [&opened](const v1::SessionOpened& o) { opened.push_back(o.resumed()); },
       nullptr, [&refusals](const absl::Status& s) { refusals.push_back(s); });
+  // One frame, sent until it gets through: a refused one never reached the
+  // decoder, and a later capture time each try would soon pass the
+  // decoder's abandon timeout.
   absl::StatusOr<v1::FrameResult> r = absl::UnknownError("not sent");
-  const absl::Time give_up = absl::Now() + absl::Seconds(20);
-  for (uint64_t seq = 3; !r.ok() && absl::Now() < give_up; ++seq) {
-    r = after.Send(TokenFrame(seq, v1::GESTURE_FIVE, v1::GESTURE_FIVE));
+  const absl::Time give_up =
+      absl::Now() + absl::Seconds(20) * testing::kSlowdown;
+  while (!r.ok() && absl::Now() < give_up) {
+    r = after.Send(TokenFrame(3, v1::GESTURE_FIVE, v1::GESTURE_FIVE));
     if (!r.ok()) absl::SleepFor(absl::Milliseconds(50));
   }
-  ASSERT_TRUE(r.ok()) << "still refused after 20 s: " << r.status();
+  ASSERT_TRUE(r.ok()) << "still refused: " << r.status();
   ASSERT_FALSE(refusals.empty());
   EXPECT_EQ(refusals[0].code(), absl::StatusCode::kAlreadyExists)
       << refusals[0];

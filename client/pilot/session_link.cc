@@ -39,6 +39,9 @@ SessionLink::SessionLink(std::shared_ptr<grpc::Channel> channel,
       stall_watch_([this] { WatchForStalls(); }) {}
 
 SessionLink::~SessionLink() {
+  // While the watch still runs: a stream's own destructor would wait for
+  // the server without a bound.
+  Close().IgnoreError();
   {
     MutexLock lock(&mu_);
     stopping_ = true;

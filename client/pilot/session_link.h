@@ -62,6 +62,7 @@ class SessionLink {
               DroppedCallback on_dropped, FailedCallback on_failed = nullptr);
   SessionLink(const SessionLink&) = delete;
   SessionLink& operator=(const SessionLink&) = delete;
+  // Closes the stream as Close does.
   ~SessionLink();
 
   // Sends one frame and returns its result. UNAVAILABLE (at once) while the
