@@ -58,7 +58,7 @@ target_link_libraries(diverlink_test_grpc_proto PUBLIC diverlink_health_proto)
 add_library(diverlink_test_support STATIC server_process.cc)
 target_include_directories(diverlink_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(diverlink_test_support PRIVATE DIVERLINK_BINARY_DIR="${PROJECT_BINARY_DIR}")
-target_link_libraries(diverlink_test_support PUBLIC absl::statusor absl::time PRIVATE absl::strings diverlink_warnings)
+target_link_libraries(diverlink_test_support PUBLIC absl::statusor absl::time gRPC::grpc++ PRIVATE absl::strings diverlink_warnings)
 diverlink_test(server_process_test server_process_test.cc diverlink_test_support absl::strings)
 
 # The gesture detector tests borrow training_test's SSD layout example.

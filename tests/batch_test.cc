@@ -348,19 +348,13 @@ class ResumingService final : public v1::DiverLink::Service {
 TEST(BatchTest, ClosingAnEarlierRunsSessionIsRoutedToItsReplica) {
   const std::string video = RenderedVideo(2);
   ResumingService service;
-  int port = 0;
-  grpc::ServerBuilder builder;
-  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(),
-                           &port);
-  builder.RegisterService(&service);
-  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
-  ASSERT_NE(server, nullptr);
+  testing::InProcessServer served = testing::ServeInProcess(service);
+  ASSERT_NE(served.server, nullptr);
   const std::string out = testing::MakeTempDir() + "/out.jsonl";
   const testing::ExitResult batch = testing::RunToExit(
-      kBatch,
-      {absl::StrCat("--server=127.0.0.1:", port), "--out=" + out, video},
+      kBatch, {"--server=" + served.address, "--out=" + out, video},
       absl::Seconds(60));
-  server->Shutdown();
+  served.server->Shutdown();
   // The fake resumes the reopened session too, so the run fails, saying so.
   EXPECT_EQ(batch.exit_code, 1) << batch.log;
   EXPECT_THAT(batch.log, HasSubstr("keeps resuming an earlier session"));

@@ -220,20 +220,14 @@ class HungService final : public v1::DiverLink::Service {
 // would block there until TCP gave up.
 TEST(PilotSessionLinkTest, AnOpenThatIsNeverAnsweredFailsInTime) {
   HungService service(/*answers_open=*/false);
-  int port = 0;
-  grpc::ServerBuilder builder;
-  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(),
-                           &port);
-  builder.RegisterService(&service);
-  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
-  ASSERT_NE(server, nullptr);
+  testing::InProcessServer served = testing::ServeInProcess(service);
+  ASSERT_NE(served.server, nullptr);
   ReconnectPolicy policy;
   policy.open_timeout = absl::Milliseconds(300) * testing::kSlowdown;
   std::vector<absl::Status> failures;
   {
     SessionLink link(
-        grpc::CreateChannel(absl::StrCat("127.0.0.1:", port),
-                            grpc::InsecureChannelCredentials()),
+        grpc::CreateChannel(served.address, grpc::InsecureChannelCredentials()),
         Open("aqua-unanswered"), policy, nullptr, nullptr,
         [&failures](const absl::Status& s) { failures.push_back(s); });
     auto r = link.Send(TokenFrame(1, v1::GESTURE_ZERO, v1::GESTURE_ZERO));
@@ -244,7 +238,7 @@ TEST(PilotSessionLinkTest, AnOpenThatIsNeverAnsweredFailsInTime) {
     EXPECT_FALSE(link.connected());
   }
   ASSERT_EQ(failures.size(), 1u);
-  server->Shutdown();
+  served.server->Shutdown();
   EXPECT_EQ(service.streams_ended(), 1);
   EXPECT_EQ(service.cancelled(), 1);
 }
@@ -254,13 +248,8 @@ TEST(PilotSessionLinkTest, AnOpenThatIsNeverAnsweredFailsInTime) {
 // loop is held up for the timeout, not until TCP gives up.
 TEST(PilotSessionLinkTest, AResultThatNeverComesDropsTheStream) {
   HungService service(/*answers_open=*/true);
-  int port = 0;
-  grpc::ServerBuilder builder;
-  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(),
-                           &port);
-  builder.RegisterService(&service);
-  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
-  ASSERT_NE(server, nullptr);
+  testing::InProcessServer served = testing::ServeInProcess(service);
+  ASSERT_NE(served.server, nullptr);
   ReconnectPolicy policy;
   policy.initial = absl::Milliseconds(1);
   policy.result_timeout = absl::Milliseconds(300) * testing::kSlowdown;
@@ -268,8 +257,7 @@ TEST(PilotSessionLinkTest, AResultThatNeverComesDropsTheStream) {
   std::vector<absl::Status> drops;
   {
     SessionLink link(
-        grpc::CreateChannel(absl::StrCat("127.0.0.1:", port),
-                            grpc::InsecureChannelCredentials()),
+        grpc::CreateChannel(served.address, grpc::InsecureChannelCredentials()),
         Open("aqua-hung"), policy,
         [&opens](const v1::SessionOpened&) { ++opens; },
         [&drops](const absl::Status& s) { drops.push_back(s); });
@@ -287,7 +275,7 @@ TEST(PilotSessionLinkTest, AResultThatNeverComesDropsTheStream) {
     ASSERT_EQ(drops.size(), 2u);
     EXPECT_EQ(drops[0].code(), absl::StatusCode::kDeadlineExceeded);
   }
-  server->Shutdown();
+  served.server->Shutdown();
   EXPECT_EQ(service.streams_ended(), 2);
   EXPECT_EQ(service.cancelled(), 2);
 }

@@ -170,6 +170,18 @@ int ServerProcess::Stop(absl::Duration timeout) {
 
 std::string ServerProcess::Log() const { return ReadFile(log_path_); }
 
+InProcessServer ServeInProcess(grpc::Service& service) {
+  int port = 0;
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(),
+                           &port);
+  builder.RegisterService(&service);
+  InProcessServer served;
+  served.server = builder.BuildAndStart();
+  served.address = absl::StrCat("127.0.0.1:", port);
+  return served;
+}
+
 ExitResult RunToExit(const std::string& program,
                      const std::vector<std::string>& args,
                      absl::Duration timeout) {

@@ -15,6 +15,7 @@
 
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "grpcpp/grpcpp.h"
 
 namespace diverlink::testing {
 
@@ -66,6 +67,14 @@ class ServerProcess {
   std::string address_;
   std::string log_path_;
 };
+
+// A fake of a gRPC service, served in this process on a free loopback
+// port: for tests of a client against a server that misbehaves on purpose.
+struct InProcessServer {
+  std::unique_ptr<grpc::Server> server;  // Null when it cannot listen.
+  std::string address;                   // "127.0.0.1:PORT".
+};
+InProcessServer ServeInProcess(grpc::Service& service);
 
 struct ExitResult {
   int exit_code;  // -1 when it did not exit within the timeout.
