@@ -87,9 +87,16 @@ def load_images(samples, size, classes=GRID_CLASSES):
     return images, boxes
 
 
-def augment(images, boxes, rng, size, mirrored=None):
-    """Random horizontal flips (class c becomes mirrored.get(c, c)) and
-    brightness/contrast jitter."""
+# --haze: the share of its contrast a veiled image keeps, drawn uniformly.
+HAZE_KEEP = (0.35, 1.0)
+
+
+def augment(images, boxes, rng, size, mirrored=None, haze=0.0):
+    """Random horizontal flips (class c becomes mirrored.get(c, c)),
+    brightness/contrast jitter and, with probability `haze`, a veil: the
+    image blended towards its own mean colour, keeping HAZE_KEEP of its
+    contrast, as a diver farther away or in more turbid water loses its
+    light to the water's."""
     mirrored = mirrored or {}
     images = images.astype(np.float32)
     out_boxes = []
@@ -98,6 +105,9 @@ def augment(images, boxes, rng, size, mirrored=None):
         if rng.random() < 0.5:
             images[i] = images[i, :, ::-1]
             b = [(mirrored.get(c, c), size[0] - x1, y0, size[0] - x0, y1) for c, x0, y0, x1, y1 in b]
+        if haze and rng.random() < haze:
+            keep = rng.uniform(*HAZE_KEEP)
+            images[i] = images[i] * keep + images[i].mean(axis=(0, 1)) * (1 - keep)
         gain, bias = rng.uniform(0.8, 1.2), rng.uniform(-20, 20)
         images[i] = np.clip(images[i] * gain + bias, 0, 255)
         out_boxes.append(b)
@@ -315,10 +325,13 @@ def choose_hand_threshold(model, images, boxes):
 
 def choose_threshold(model, images, boxes):
     """The score threshold with the most positive minus ten times the wrong
-    and false-alarm rates on val (wrong boxes steer the robot away)."""
+    and false-alarm rates on val (wrong boxes steer the robot away). The
+    grid reaches 0.9: it stopped at 0.7 before, which both earlier models
+    chose, and a choice at the grid's edge says nothing of what lies
+    beyond it."""
     found = predict(model, images, 0.0)  # Every best box, filtered below.
     best = None
-    for t in (0.2, 0.3, 0.4, 0.5, 0.6, 0.7):
+    for t in (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9):
         m = diver_metrics([[f for f in image if f[1] >= t] for image in found], boxes)
         value = m["positive"] - 10 * (m["wrong"] + m["false_alarms"]) / 2
         if best is None or value > best[0]:
@@ -375,6 +388,8 @@ def main():
                     help="start from this state dict (weights.pt of an earlier run, same architecture) "
                     "or, when it ends in .onnx, from that export of the same architecture "
                     "(export.init_from_onnx: batch norm recalibrated on 512 random train images)")
+    ap.add_argument("--haze", type=float, default=0.0,
+                    help="the share of training images veiled towards their mean colour (augment())")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no_weights", action="store_true",
@@ -447,7 +462,8 @@ def main():
         t0, losses = time.time(), []
         for start in range(0, len(order), args.batch):
             idx = order[start:start + args.batch]
-            images, boxes = augment(train_images[idx], [train_boxes[i] for i in idx], rng, size, mirrored)
+            images, boxes = augment(train_images[idx], [train_boxes[i] for i in idx], rng, size, mirrored,
+                                    args.haze)
             loss = loss_fn(model(torch.from_numpy(images.transpose(0, 3, 1, 2).copy() / 255.0)), boxes, model)
             opt.zero_grad()
             loss.backward()

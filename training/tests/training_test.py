@@ -446,6 +446,27 @@ class SmokeRunTest(unittest.TestCase):
         _, flipped = train_diver.augment(images, boxes, Always(), (8, 4), mirrored)
         self.assertEqual(flipped, [[(classes.index("right"), 5, 0, 7, 2), (classes.index("five"), 1, 0, 3, 2)]])
 
+    def test_haze_veils_towards_the_images_own_mean_colour(self):
+        images = np.zeros((2, 1, 2, 3), np.uint8)
+        images[:, 0, 1] = (200, 100, 40)  # Pixel 0 black: channel means 100, 50, 20.
+        boxes = [[(0, 0, 0, 1, 1)], [(0, 0, 0, 1, 1)]]
+
+        class NoFlipMidway:  # Draws that never flip, keep the middle of each range.
+            def random(self):
+                return 0.9
+
+            def uniform(self, lo, hi):
+                return (lo + hi) / 2
+
+        keep = sum(train_diver.HAZE_KEEP) / 2
+        plain, _ = train_diver.augment(images, boxes, NoFlipMidway(), (2, 1))
+        veiled, kept = train_diver.augment(images, boxes, NoFlipMidway(), (2, 1), haze=1.0)
+        np.testing.assert_allclose(plain, images.astype(np.float32))
+        mean = np.array([100, 50, 20], np.float32)
+        np.testing.assert_allclose(veiled[:, 0, 0], np.tile(mean * (1 - keep), (2, 1)), rtol=1e-5)
+        np.testing.assert_allclose(veiled[:, 0, 1], np.tile(mean * (1 + keep), (2, 1)), rtol=1e-5)
+        self.assertEqual(kept, boxes)
+
     def test_one_step_per_architecture(self):
         if not ARGS.synth:
             self.skipTest("no --synth binary given")
