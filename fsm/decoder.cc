@@ -75,16 +75,23 @@ Step Decoder::Observe(std::optional<GesturePair> observation,
   if (token != held_token_) {
     held_token_ = token;
     held_count_ = 0;
-    held_consumed_ = false;
+    held_outcome_ = HeldOutcome::kPending;
   }
   if (token == Grammar::kNone) return step;
   if (held_count_ < options_.hold_frames) ++held_count_;
-  if (held_consumed_ || held_count_ < options_.hold_frames) return step;
+  if (held_outcome_ == HeldOutcome::kAccepted ||
+      held_count_ < options_.hold_frames) {
+    return step;
+  }
 
-  held_consumed_ = true;
+  // An ignored token is looked up again on every frame it stays held: the
+  // state can change under it (an abandoned instruction), and a diver who
+  // signs STOP as a stray partial instruction times out means that STOP.
   if (const Grammar::Transition* t = grammar_->Find(state_, token)) {
+    held_outcome_ = HeldOutcome::kAccepted;
     Accept(token, *t, capture_time, step);
-  } else {
+  } else if (held_outcome_ == HeldOutcome::kPending) {
+    held_outcome_ = HeldOutcome::kIgnored;
     step.events[step.event_count++] = {EventKind::kTokenIgnored, token};
   }
   return step;
@@ -139,7 +146,7 @@ std::string Decoder::Reset() {
   ClearPartial();
   held_token_ = Grammar::kNone;
   held_count_ = 0;
-  held_consumed_ = false;
+  held_outcome_ = HeldOutcome::kPending;
   return text;
 }
 

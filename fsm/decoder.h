@@ -5,8 +5,10 @@
 // a structured instruction. It enforces the robustness rules of
 // ../shared/spec/gestures.md:
 //   - a token is accepted only after `hold_frames` consecutive frames;
-//   - a held token with no transition from the current state is ignored:
-//     it neither advances nor resets the instruction;
+//   - a held token with no transition from the current state is ignored
+//     (reported once): it neither advances nor resets the instruction, and
+//     is accepted if the state gives it one while it is still held (the
+//     partial instruction abandoned under it);
 //   - one continuous hold accepts a token once; showing it again needs a
 //     release (another observation or no hands) in between;
 //   - a partial instruction with no accepted token for `abandon_timeout`
@@ -129,7 +131,9 @@ class Decoder {
   int state_;
   int held_token_ = Grammar::kNone;
   int held_count_ = 0;
-  bool held_consumed_ = false;  // This run was already accepted or ignored.
+  // What became of the current run of frames once it was held long enough.
+  enum class HeldOutcome { kPending, kAccepted, kIgnored };
+  HeldOutcome held_outcome_ = HeldOutcome::kPending;
   absl::Time last_progress_ = absl::InfinitePast();
   Instruction partial_;
   Instruction emitted_;

@@ -271,6 +271,30 @@ TEST(DecoderTest, PartialInstructionIsAbandonedAfterTimeout) {
   EXPECT_THAT(d.instructions, ElementsAre("STOP EXEC 1 GO"));
 }
 
+// Seed 9000002 of the pilot's closed loop: a stray CONTD read on the
+// swimming diver left a partial instruction, and the diver's STOP came as it
+// timed out. Ignored under CONTD, STOP is taken once the partial is gone.
+TEST(DecoderTest, ATokenHeldAcrossTheAbandonmentIsTakenAfterIt) {
+  Driver d(DefaultGrammar(), 3);
+  d.Sign({P(G::kPic, G::kZero)}, 3);  // CONTD
+  d.Wait(absl::Seconds(28));
+  d.Hold(P(G::kZero, G::kZero), 9);  // STOP: no transition after CONTD.
+  EXPECT_THAT(d.events,
+              ElementsAre(EventKind::kTokenAccepted, EventKind::kTokenIgnored));
+  EXPECT_THAT(d.abandoned, IsEmpty());
+  d.Wait(absl::Seconds(1));
+  d.Hold(P(G::kZero, G::kZero), 2);
+  EXPECT_THAT(d.abandoned, ElementsAre("CONTD"));
+  EXPECT_THAT(
+      d.events,
+      ElementsAre(EventKind::kTokenAccepted, EventKind::kTokenIgnored,
+                  EventKind::kInstructionAbandoned, EventKind::kTokenAccepted));
+  EXPECT_EQ(d.decoder_.PartialText(), "STOP");
+  d.Nothing(2);
+  d.Sign({P(G::kFive, G::kFive), P(G::kOk, G::kFive), P(G::kOk, G::kOk)}, 3);
+  EXPECT_THAT(d.instructions, ElementsAre("STOP HOVER 50s GO"));
+}
+
 TEST(DecoderTest, TimeoutIsConfigurable) {
   Driver d(DefaultGrammar(), 2);
   d.decoder_.set_options(
