@@ -397,6 +397,8 @@ def main():
     ap.add_argument("--out", required=True)
     args = ap.parse_args()
 
+    if not 0 <= args.haze <= 1:
+        raise SystemExit(f"--haze={args.haze}: want a share in [0, 1]")
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)

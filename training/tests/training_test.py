@@ -467,6 +467,14 @@ class SmokeRunTest(unittest.TestCase):
         np.testing.assert_allclose(veiled[:, 0, 1], np.tile(mean * (1 + keep), (2, 1)), rtol=1e-5)
         self.assertEqual(kept, boxes)
 
+    def test_a_haze_outside_0_to_1_is_refused_before_any_work(self):
+        run = subprocess.run([sys.executable, os.path.join(TRAINING, "train_diver.py"), "--haze=1.5",
+                              "--train=sim:/nonexistent", "--val=sim:/nonexistent", "--out=/nonexistent/out"],
+                             capture_output=True, text=True)
+        self.assertNotEqual(run.returncode, 0)
+        self.assertIn("--haze=1.5: want a share in [0, 1]", run.stderr)
+        self.assertFalse(os.path.exists("/nonexistent/out"))
+
     def test_one_step_per_architecture(self):
         if not ARGS.synth:
             self.skipTest("no --synth binary given")
