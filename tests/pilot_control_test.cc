@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <limits>
+#include <map>
 
 #include "absl/time/time.h"
 #include "client/pilot/config.h"
@@ -396,6 +397,42 @@ TEST(ControllerTest, HoldsItsDistanceOnlyWhileTheDiverSigns) {
   EXPECT_EQ(SpeedAfterTwoSeconds(half_signed), 0);
 }
 
+TEST(ControllerTest, AHalfSignedInstructionHoldsTheDistanceOnlyAWhile) {
+  ASSERT_EQ(TestConfig().servo().signing_pause().seconds(), 5);
+  auto c = Controller::Create(TestConfig(), nullptr);
+  ASSERT_TRUE(c.ok()) << c.status();
+  // STOP held for 1 s, then accepted; the diver swims on without another
+  // token, as after a swimmer's hands were read as one, but for a pair held
+  // for one frame at 7 s; at 10 s a second token is accepted.
+  std::map<int, double> speed_at;  // Speed at whole seconds.
+  for (int i = 0; i <= 260; ++i) {
+    const double t = i * 0.05;
+    v1::FrameResult r = FarDiver(t);
+    v1::DecoderState* d = r.mutable_decoder();
+    if (i < 20) {
+      d->mutable_held_token()->set_name("STOP");
+      d->set_held_token_valid(true);
+    } else {
+      d->add_accepted_tokens()->set_name("STOP");
+      if (i >= 200) d->add_accepted_tokens()->set_name("HOVER");
+    }
+    if (i == 140) {
+      d->mutable_held_token()->set_name("PARAM");
+      d->set_held_token_valid(true);
+    }
+    (*c)->OnResult(r, At(t));
+    const double speed = (*c)->Tick(At(t)).speed;
+    if (i % 20 == 0) speed_at[i / 20] = speed;
+  }
+  EXPECT_EQ(speed_at[4], 0);
+  // Past the 5 s pause after STOP was accepted at 1 s: followed again. The
+  // pair held for a frame stopped the robot for that frame, no longer.
+  EXPECT_GT(speed_at[9], 0.5);
+  // A second token: the diver is signing again.
+  EXPECT_EQ(speed_at[13], 0);
+  EXPECT_TRUE((*c)->diver_signing());
+}
+
 TEST(ControllerTest, RefusesAConfigThatCannotWorkNamingTheField) {
   PilotConfig bad = TestConfig();
   bad.mutable_servo()->set_target_size(0);
@@ -406,6 +443,11 @@ TEST(ControllerTest, RefusesAConfigThatCannotWorkNamingTheField) {
   bad.mutable_behaviours()->set_default_task("DANCE");
   EXPECT_NE(
       Controller::Create(bad, nullptr).status().message().find("default_task"),
+      std::string::npos);
+  bad = TestConfig();
+  bad.mutable_servo()->mutable_signing_pause()->set_seconds(0);
+  EXPECT_NE(
+      Controller::Create(bad, nullptr).status().message().find("signing_pause"),
       std::string::npos);
 }
 

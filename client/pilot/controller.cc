@@ -65,6 +65,7 @@ ServoSettings ServoSettingsFrom(const PilotConfig& c) {
 Controller::Controller(const PilotConfig& config, const ServoSettings& servo)
     : config_(config),
       watchdog_(FromProto(config.servo().watchdog())),
+      signing_pause_(FromProto(config.servo().signing_pause())),
       parameters_(TunableSettings(config)),
       servo_(servo) {}
 
@@ -75,6 +76,9 @@ absl::StatusOr<std::unique_ptr<Controller>> Controller::Create(
   const ServoConfig& sc = config.servo();
   if (FromProto(sc.watchdog()) <= absl::ZeroDuration()) {
     return absl::InvalidArgumentError("servo.watchdog must be positive");
+  }
+  if (FromProto(sc.signing_pause()) <= absl::ZeroDuration()) {
+    return absl::InvalidArgumentError("servo.signing_pause must be positive");
   }
   if (!(sc.max_command_rate() > 0)) {
     return absl::InvalidArgumentError(
@@ -117,13 +121,24 @@ void Controller::OnLinkDropped() { last_result_.reset(); }
 void Controller::OnResult(const v1::FrameResult& result, absl::Time now) {
   last_result_ = now;
   if (result.status().code() != 0) return;
+  const absl::Time captured =
+      result.has_capture_time() ? FromProto(result.capture_time()) : now;
   // A hand alone is no sign of talking: the recognizer also reports hands
   // on a diver who swims. A held token the grammar can take (both hands,
-  // read as a pair that goes somewhere from here) or a half-signed
-  // instruction is.
+  // read as a pair that goes somewhere from here) is, and so is a
+  // half-signed instruction whose last token was accepted within
+  // signing_pause: one stray token must not stop the robot until the
+  // grammar abandons it. Only an accepted token restarts the pause; the
+  // recognizer's strays on a swimmer are mostly held for a frame or two.
   const v1::DecoderState& decoder = result.decoder();
-  diver_signing_ = (decoder.has_held_token() && decoder.held_token_valid()) ||
-                   decoder.accepted_tokens_size() > 0;
+  const bool token_held =
+      decoder.has_held_token() && decoder.held_token_valid();
+  if (decoder.accepted_tokens_size() != accepted_tokens_) {
+    last_token_ = captured;
+  }
+  accepted_tokens_ = decoder.accepted_tokens_size();
+  diver_signing_ = token_held || (accepted_tokens_ > 0 &&
+                                  captured - last_token_ <= signing_pause_);
   // Follow the diver followed before while the tracker keeps it; otherwise
   // the most confident one.
   const v1::DiverDetection* best = nullptr;
@@ -138,8 +153,6 @@ void Controller::OnResult(const v1::FrameResult& result, absl::Time now) {
     }
     if (best == nullptr || d.confidence() > best->confidence()) best = &d;
   }
-  const absl::Time captured =
-      result.has_capture_time() ? FromProto(result.capture_time()) : now;
   if (best == nullptr) {
     followed_.reset();
     servo_.Observe(captured, std::nullopt);

@@ -59,7 +59,8 @@ class Controller {
   // The box followed on the last result, if a diver was seen.
   const std::optional<NormalizedBox>& followed() const { return followed_; }
   // Whether the diver is signing: on the last result, the decoder held a
-  // token it can take, or an instruction was half-signed.
+  // token it can take, or an instruction was half-signed and its last token
+  // was accepted within servo.signing_pause.
   bool diver_signing() const { return diver_signing_; }
   // Whether the last tick was forced to hover by the watchdog.
   bool watchdog_tripped() const { return watchdog_tripped_; }
@@ -75,6 +76,7 @@ class Controller {
 
   PilotConfig config_;
   absl::Duration watchdog_;
+  absl::Duration signing_pause_;
   Parameters parameters_;
   VisualServo servo_;
   std::optional<InstructionExecutor> executor_;
@@ -87,6 +89,10 @@ class Controller {
   AquaCommand last_command_;
   bool watchdog_tripped_ = false;
   bool diver_signing_ = false;
+  // The half-signed instruction's token count on the last result, and when
+  // it last changed.
+  int accepted_tokens_ = 0;
+  absl::Time last_token_ = absl::InfinitePast();
   uint64_t sequence_ = 0;
 };
 
