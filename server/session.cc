@@ -17,6 +17,10 @@ namespace {
 
 constexpr size_t kRecentInstructions = 8;
 constexpr size_t kFrameRateWindow = 32;
+// A frame this far ahead of the session's clock is held until the next one
+// confirms the jump: longer than a camera's frame interval or a short link
+// stall, well under the decoder's default abandon timeout (30 s).
+constexpr absl::Duration kClockJump = absl::Seconds(5);
 
 // What the hands of a session running `recognizer` come from.
 v1::DetectionSource HandSourceOf(v1::GestureRecognizer recognizer) {
@@ -696,15 +700,24 @@ void Session::AdvanceSessionTime(absl::Time capture_time) {
   // clock to run on from where it was at the robot's pace. One frame
   // behind alone is held at the last time: re-basing on it (a driver's
   // zero timestamp once) would throw every later frame decades ahead.
+  // Likewise one frame more than kClockJump ahead is held at the last time
+  // until a second confirms the jump: followed, one garbage timestamp
+  // years ahead would abandon the half-signed instruction.
   const absl::Time shifted = capture_time + capture_offset_;
-  if (shifted >= session_time_) {
-    session_time_ = shifted;
-    behind_ = false;
-  } else if (!behind_) {
-    behind_ = true;
+  if (shifted < session_time_) {
+    if (clock_doubt_ == ClockDoubt::kBehind) {
+      capture_offset_ += session_time_ - shifted;
+      clock_doubt_ = ClockDoubt::kNone;
+    } else {
+      clock_doubt_ = ClockDoubt::kBehind;
+    }
+  } else if (session_time_ != absl::InfinitePast() &&
+             shifted - session_time_ > kClockJump &&
+             clock_doubt_ != ClockDoubt::kAhead) {
+    clock_doubt_ = ClockDoubt::kAhead;
   } else {
-    capture_offset_ += session_time_ - shifted;
-    behind_ = false;
+    session_time_ = shifted;
+    clock_doubt_ = ClockDoubt::kNone;
   }
 }
 

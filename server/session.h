@@ -212,7 +212,10 @@ class Session {
   // goes back and keeps running from where it was (AdvanceSessionTime).
   absl::Time session_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   absl::Duration capture_offset_ ABSL_GUARDED_BY(mu_);
-  bool behind_ ABSL_GUARDED_BY(mu_) = false;  // The last frame was behind.
+  // Whether the last frame's time was held as a possible step of the
+  // robot's clock, and which way.
+  enum class ClockDoubt { kNone, kBehind, kAhead };
+  ClockDoubt clock_doubt_ ABSL_GUARDED_BY(mu_) = ClockDoubt::kNone;
   absl::Time last_frame_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   std::string pending_reset_text_ ABSL_GUARDED_BY(mu_);
   bool pending_reset_ ABSL_GUARDED_BY(mu_) = false;

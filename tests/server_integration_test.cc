@@ -20,6 +20,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
+#include "absl/time/time.h"
 #include "client/connection.h"
 #include "client/scripted_session.h"
 #include "client/session_stream.h"
@@ -475,6 +476,47 @@ TEST_F(ServerTest, OneFrameStampedInThePastIsHeldNotFollowed) {
   }
   ASSERT_EQ(r->decoder().accepted_tokens_size(), 2);
   EXPECT_EQ(r->decoder().accepted_tokens(1).name(), "HOVER");
+}
+
+// One frame stamped far ahead (a garbage timestamp years on) is held at
+// the last frame's time too; followed, it would abandon the partial
+// instruction. Two in a row are a step forward of the robot's clock, and
+// the session's clock follows it.
+TEST_F(ServerTest, OneFrameStampedFarAheadIsHeldTwoAreFollowed) {
+  auto stream = Open("clock-ahead", 3);
+  ASSERT_NE(stream, nullptr);
+  FrameMaker maker;
+  ASSERT_THAT(SendAll(*stream, maker.Sign({kStop}, 3)), IsEmpty());
+  const auto years_ahead = [&maker] {
+    v1::Frame f = maker.Next(nullptr);
+    ToProto(absl::FromCivil(absl::CivilSecond(2090, 1, 1, 0, 0, 0),
+                            absl::UTCTimeZone()),
+            *f.mutable_capture_time());
+    return f;
+  };
+  ASSERT_THAT(SendAll(*stream, {years_ahead()}), IsEmpty());
+  absl::StatusOr<v1::FrameResult> r;
+  for (const v1::Frame& f : maker.Sign({kHover}, 3)) {
+    r = stream->Send(f);
+    ASSERT_TRUE(r.ok()) << r.status();
+    for (const v1::DecoderEvent& e : r->events()) {
+      EXPECT_NE(e.kind(), v1::DecoderEvent::INSTRUCTION_ABANDONED)
+          << e.partial_text();
+    }
+  }
+  ASSERT_EQ(r->decoder().accepted_tokens_size(), 2);
+  EXPECT_EQ(r->decoder().accepted_tokens(1).name(), "HOVER");
+
+  // Two frames far ahead: the clock steps forward with them, past the
+  // decoder's 30 s abandon timeout, and the partial instruction goes.
+  r = stream->Send(years_ahead());
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_THAT(r->events(), IsEmpty());
+  r = stream->Send(years_ahead());
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_EQ(r->events_size(), 1);
+  EXPECT_EQ(r->events(0).kind(), v1::DecoderEvent::INSTRUCTION_ABANDONED);
+  EXPECT_EQ(r->events(0).partial_text(), "STOP HOVER");
 }
 
 TEST_F(ServerTest, RealImagesAreDecodedWithTheirSize) {
