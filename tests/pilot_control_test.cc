@@ -433,6 +433,30 @@ TEST(ControllerTest, AHalfSignedInstructionHoldsTheDistanceOnlyAWhile) {
   EXPECT_TRUE((*c)->diver_signing());
 }
 
+// A stray CONTD abandoned on the frame that takes STOP leaves the count of
+// accepted tokens at one: the event still says a token was just taken.
+TEST(ControllerTest, ATokenTakenAsAPartialIsAbandonedRestartsThePause) {
+  auto c = Controller::Create(TestConfig(), nullptr);
+  ASSERT_TRUE(c.ok()) << c.status();
+  std::map<int, double> speed_at;  // Speed at whole seconds.
+  for (int i = 0; i <= 180; ++i) {
+    const double t = i * 0.05;
+    v1::FrameResult r = FarDiver(t);
+    v1::DecoderState* d = r.mutable_decoder();
+    d->add_accepted_tokens()->set_name(i < 140 ? "CONTD" : "STOP");
+    if (i == 140) {
+      r.add_events()->set_kind(v1::DecoderEvent::INSTRUCTION_ABANDONED);
+      r.add_events()->set_kind(v1::DecoderEvent::TOKEN_ACCEPTED);
+    }
+    (*c)->OnResult(r, At(t));
+    const double speed = (*c)->Tick(At(t)).speed;
+    if (i % 20 == 0) speed_at[i / 20] = speed;
+  }
+  EXPECT_EQ(speed_at[4], 0);
+  EXPECT_GT(speed_at[7], 0.5);
+  EXPECT_EQ(speed_at[9], 0);
+}
+
 TEST(ControllerTest, RefusesAConfigThatCannotWorkNamingTheField) {
   PilotConfig bad = TestConfig();
   bad.mutable_servo()->set_target_size(0);

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <vector>
 
+#include "absl/algorithm/container.h"
 #include "absl/strings/str_cat.h"
 #include "common/proto_time.h"
 
@@ -130,10 +131,16 @@ void Controller::OnResult(const v1::FrameResult& result, absl::Time now) {
   // signing_pause: one stray token must not stop the robot until the
   // grammar abandons it. Only an accepted token restarts the pause; the
   // recognizer's strays on a swimmer are mostly held for a frame or two.
+  // The count alone would miss a partial abandoned and a new token taken
+  // on one frame; the event alone, a partial found on resuming a session.
   const v1::DecoderState& decoder = result.decoder();
   const bool token_held =
       decoder.has_held_token() && decoder.held_token_valid();
-  if (decoder.accepted_tokens_size() != accepted_tokens_) {
+  const bool token_accepted =
+      absl::c_any_of(result.events(), [](const v1::DecoderEvent& e) {
+        return e.kind() == v1::DecoderEvent::TOKEN_ACCEPTED;
+      });
+  if (token_accepted || decoder.accepted_tokens_size() != accepted_tokens_) {
     last_token_ = captured;
   }
   accepted_tokens_ = decoder.accepted_tokens_size();
