@@ -494,8 +494,10 @@ TEST_F(ServerTest, OneFrameStampedFarAheadIsHeldTwoAreFollowed) {
             *f.mutable_capture_time());
     return f;
   };
-  ASSERT_THAT(SendAll(*stream, {years_ahead()}), IsEmpty());
-  absl::StatusOr<v1::FrameResult> r;
+  absl::StatusOr<v1::FrameResult> r = stream->Send(years_ahead());
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->status().code(), 0) << r->status().message();
+  EXPECT_THAT(r->events(), IsEmpty());
   for (const v1::Frame& f : maker.Sign({kHover}, 3)) {
     r = stream->Send(f);
     ASSERT_TRUE(r.ok()) << r.status();
