@@ -9,6 +9,7 @@
 #include <limits>
 #include <map>
 
+#include "absl/functional/function_ref.h"
 #include "absl/time/time.h"
 #include "client/pilot/config.h"
 #include "client/pilot/controller.h"
@@ -360,20 +361,31 @@ v1::FrameResult FarDiver(double t) {
   return r;
 }
 
+// Feeds `c` a far-diver result and a tick every 50 ms for `seconds`, step
+// i's result shaped by `shape(i, result)`; returns the forward speed at
+// each whole second.
+std::map<int, double> SpeedEachSecond(
+    Controller& c, int seconds,
+    absl::FunctionRef<void(int, v1::FrameResult&)> shape) {
+  std::map<int, double> speed_at;
+  for (int i = 0; i <= seconds * 20; ++i) {
+    const double t = i * 0.05;
+    v1::FrameResult r = FarDiver(t);
+    shape(i, r);
+    c.OnResult(r, At(t));
+    const double speed = c.Tick(At(t)).speed;
+    if (i % 20 == 0) speed_at[i / 20] = speed;
+  }
+  return speed_at;
+}
+
 // Forward speed after 2 s of far-diver results, each with `extra` (hands,
 // decoder state) merged in.
 double SpeedAfterTwoSeconds(const v1::FrameResult& extra) {
   auto c = Controller::Create(TestConfig(), nullptr);
   EXPECT_TRUE(c.ok()) << c.status();
-  double speed = 0;
-  for (int i = 0; i <= 40; ++i) {
-    const double t = i * 0.05;
-    v1::FrameResult r = FarDiver(t);
-    r.MergeFrom(extra);
-    (*c)->OnResult(r, At(t));
-    speed = (*c)->Tick(At(t)).speed;
-  }
-  return speed;
+  return SpeedEachSecond(
+      **c, 2, [&extra](int, v1::FrameResult& r) { r.MergeFrom(extra); })[2];
 }
 
 TEST(ControllerTest, HoldsItsDistanceOnlyWhileTheDiverSigns) {
@@ -404,26 +416,21 @@ TEST(ControllerTest, AHalfSignedInstructionHoldsTheDistanceOnlyAWhile) {
   // STOP held for 1 s, then accepted; the diver swims on without another
   // token, as after a swimmer's hands were read as one, but for a pair held
   // for one frame at 7 s; at 10 s a second token is accepted.
-  std::map<int, double> speed_at;  // Speed at whole seconds.
-  for (int i = 0; i <= 260; ++i) {
-    const double t = i * 0.05;
-    v1::FrameResult r = FarDiver(t);
-    v1::DecoderState* d = r.mutable_decoder();
-    if (i < 20) {
-      d->mutable_held_token()->set_name("STOP");
-      d->set_held_token_valid(true);
-    } else {
-      d->add_accepted_tokens()->set_name("STOP");
-      if (i >= 200) d->add_accepted_tokens()->set_name("HOVER");
-    }
-    if (i == 140) {
-      d->mutable_held_token()->set_name("PARAM");
-      d->set_held_token_valid(true);
-    }
-    (*c)->OnResult(r, At(t));
-    const double speed = (*c)->Tick(At(t)).speed;
-    if (i % 20 == 0) speed_at[i / 20] = speed;
-  }
+  std::map<int, double> speed_at =
+      SpeedEachSecond(**c, 13, [](int i, v1::FrameResult& r) {
+        v1::DecoderState* d = r.mutable_decoder();
+        if (i < 20) {
+          d->mutable_held_token()->set_name("STOP");
+          d->set_held_token_valid(true);
+        } else {
+          d->add_accepted_tokens()->set_name("STOP");
+          if (i >= 200) d->add_accepted_tokens()->set_name("HOVER");
+        }
+        if (i == 140) {
+          d->mutable_held_token()->set_name("PARAM");
+          d->set_held_token_valid(true);
+        }
+      });
   EXPECT_EQ(speed_at[4], 0);
   // Past the 5 s pause after STOP was accepted at 1 s: followed again. The
   // pair held for a frame stopped the robot for that frame, no longer.
@@ -438,20 +445,15 @@ TEST(ControllerTest, AHalfSignedInstructionHoldsTheDistanceOnlyAWhile) {
 TEST(ControllerTest, ATokenTakenAsAPartialIsAbandonedRestartsThePause) {
   auto c = Controller::Create(TestConfig(), nullptr);
   ASSERT_TRUE(c.ok()) << c.status();
-  std::map<int, double> speed_at;  // Speed at whole seconds.
-  for (int i = 0; i <= 180; ++i) {
-    const double t = i * 0.05;
-    v1::FrameResult r = FarDiver(t);
-    v1::DecoderState* d = r.mutable_decoder();
-    d->add_accepted_tokens()->set_name(i < 140 ? "CONTD" : "STOP");
-    if (i == 140) {
-      r.add_events()->set_kind(v1::DecoderEvent::INSTRUCTION_ABANDONED);
-      r.add_events()->set_kind(v1::DecoderEvent::TOKEN_ACCEPTED);
-    }
-    (*c)->OnResult(r, At(t));
-    const double speed = (*c)->Tick(At(t)).speed;
-    if (i % 20 == 0) speed_at[i / 20] = speed;
-  }
+  std::map<int, double> speed_at =
+      SpeedEachSecond(**c, 9, [](int i, v1::FrameResult& r) {
+        r.mutable_decoder()->add_accepted_tokens()->set_name(i < 140 ? "CONTD"
+                                                                     : "STOP");
+        if (i == 140) {
+          r.add_events()->set_kind(v1::DecoderEvent::INSTRUCTION_ABANDONED);
+          r.add_events()->set_kind(v1::DecoderEvent::TOKEN_ACCEPTED);
+        }
+      });
   EXPECT_EQ(speed_at[4], 0);
   EXPECT_GT(speed_at[7], 0.5);
   EXPECT_EQ(speed_at[9], 0);

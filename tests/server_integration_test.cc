@@ -224,6 +224,22 @@ class ServerTest : public ::testing::Test {
     return texts;
   }
 
+  // Signs HOVER after a STOP the session took: no abandonment on the way,
+  // and STOP HOVER is half-signed at the end.
+  void ExpectHoverJoinsStop(SessionStream& s, FrameMaker& maker) {
+    absl::StatusOr<v1::FrameResult> r;
+    for (const v1::Frame& f : maker.Sign({kHover}, 3)) {
+      r = s.Send(f);
+      ASSERT_TRUE(r.ok()) << r.status();
+      for (const v1::DecoderEvent& e : r->events()) {
+        EXPECT_NE(e.kind(), v1::DecoderEvent::INSTRUCTION_ABANDONED)
+            << e.partial_text();
+      }
+    }
+    ASSERT_EQ(r->decoder().accepted_tokens_size(), 2);
+    EXPECT_EQ(r->decoder().accepted_tokens(1).name(), "HOVER");
+  }
+
   // A watch of session `id` whose first message (the session) was read.
   struct Watch {
     std::unique_ptr<grpc::ClientContext> context;
@@ -464,18 +480,7 @@ TEST_F(ServerTest, OneFrameStampedInThePastIsHeldNotFollowed) {
   v1::Frame zero = maker.Next(nullptr);
   zero.mutable_capture_time()->Clear();  // 1970-01-01.
   ASSERT_THAT(SendAll(*stream, {zero}), IsEmpty());
-  std::vector<v1::Frame> hover = maker.Sign({kHover}, 3);
-  absl::StatusOr<v1::FrameResult> r;
-  for (const v1::Frame& f : hover) {
-    r = stream->Send(f);
-    ASSERT_TRUE(r.ok()) << r.status();
-    for (const v1::DecoderEvent& e : r->events()) {
-      EXPECT_NE(e.kind(), v1::DecoderEvent::INSTRUCTION_ABANDONED)
-          << e.partial_text();
-    }
-  }
-  ASSERT_EQ(r->decoder().accepted_tokens_size(), 2);
-  EXPECT_EQ(r->decoder().accepted_tokens(1).name(), "HOVER");
+  ExpectHoverJoinsStop(*stream, maker);
 }
 
 // One frame stamped far ahead (a garbage timestamp years on) is held at
@@ -498,16 +503,7 @@ TEST_F(ServerTest, OneFrameStampedFarAheadIsHeldTwoAreFollowed) {
   ASSERT_TRUE(r.ok()) << r.status();
   EXPECT_EQ(r->status().code(), 0) << r->status().message();
   EXPECT_THAT(r->events(), IsEmpty());
-  for (const v1::Frame& f : maker.Sign({kHover}, 3)) {
-    r = stream->Send(f);
-    ASSERT_TRUE(r.ok()) << r.status();
-    for (const v1::DecoderEvent& e : r->events()) {
-      EXPECT_NE(e.kind(), v1::DecoderEvent::INSTRUCTION_ABANDONED)
-          << e.partial_text();
-    }
-  }
-  ASSERT_EQ(r->decoder().accepted_tokens_size(), 2);
-  EXPECT_EQ(r->decoder().accepted_tokens(1).name(), "HOVER");
+  ASSERT_NO_FATAL_FAILURE(ExpectHoverJoinsStop(*stream, maker));
 
   // Two frames far ahead: the clock steps forward with them, past the
   // decoder's 30 s abandon timeout, and the partial instruction goes.
