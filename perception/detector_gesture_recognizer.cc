@@ -73,7 +73,8 @@ absl::StatusOr<std::vector<HandDetection>> DetectorGestureRecognizer::Recognize(
       candidates.push_back({d.box, *gestures_[d.class_index], d.confidence});
       continue;
     }
-    absl::StatusOr<HandCandidate> hand = classifier_->Classify(bgr, d.box);
+    absl::StatusOr<HandCandidate> hand =
+        classifier_->Classify(bgr, d.box, options_.reading);
     if (!hand.ok()) return hand.status();
     hand->confidence *= d.confidence;
     candidates.push_back(*hand);

@@ -35,6 +35,10 @@ struct DetectorGestureOptions {
   // Two hands of one class must have centres this share of the image width
   // apart (gestures.md; the same rule as pipeline A's).
   float min_same_class_gap = kMinSameClassGap;
+  // How the classifier, when there is one, reads each box: mirrored as well
+  // by default, which decoded 287 of val's 320 instruction videos against
+  // 282 as seen (docs/gestures.md).
+  HandReading reading = HandReading::kWithMirror;
 };
 
 class DetectorGestureRecognizer : public GestureRecognizer {

@@ -31,10 +31,23 @@ absl::StatusOr<std::unique_ptr<GestureClassifier>> GestureClassifier::Create(
       new GestureClassifier(*std::move(network)));
 }
 
-absl::StatusOr<HandCandidate> GestureClassifier::Classify(
-    const cv::Mat& bgr, const cv::Rect2f& box) {
+absl::StatusOr<HandCandidate> GestureClassifier::Classify(const cv::Mat& bgr,
+                                                          const cv::Rect2f& box,
+                                                          HandReading reading) {
   if (absl::Status s = network_->Classify(bgr, box, probabilities_); !s.ok()) {
     return s;
+  }
+  if (reading == HandReading::kWithMirror) {
+    if (absl::Status s =
+            network_->Classify(bgr, box, mirrored_, CropView::kMirrored);
+        !s.ok()) {
+      return s;
+    }
+    std::swap(mirrored_[static_cast<size_t>(fsm::Gesture::kLeft)],
+              mirrored_[static_cast<size_t>(fsm::Gesture::kRight)]);
+    for (size_t g = 0; g < probabilities_.size(); ++g) {
+      probabilities_[g] = (probabilities_[g] + mirrored_[g]) / 2;
+    }
   }
   const auto best =
       std::max_element(probabilities_.begin(), probabilities_.end());

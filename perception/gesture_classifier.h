@@ -4,7 +4,8 @@
 // gestures (the paper's 32x32 CNN, models/gesture-cnn, run through
 // onnx_classifier.h) reads the crop around the box and names its most
 // probable gesture. Pipeline A classifies its colour regions with it; the
-// detector pipeline may re-read its boxes with it.
+// detector pipeline may re-read its boxes with it, and by default reads
+// each box twice, as seen and mirrored (HandReading).
 //
 // Owns its network and buffers: one instance per session, not thread-safe.
 
@@ -22,6 +23,16 @@
 
 namespace diverlink::perception {
 
+// How many views of a hand's crop are read.
+enum class HandReading {
+  kAsSeen,
+  // The mean of the crop's probabilities and its mirror image's, with the
+  // mirror's left and right swapped: a mirrored hand shows the other thumb
+  // direction, and the other eight gestures are mirror-invariant. Costs a
+  // second run of the network.
+  kWithMirror,
+};
+
 class GestureClassifier {
  public:
   // INVALID_ARGUMENT, naming the model's source, when `model` is not a crop
@@ -31,9 +42,11 @@ class GestureClassifier {
       std::shared_ptr<const LoadedDetectorModel> model);
 
   // The hand in `box` of the BGR8 frame `bgr`: the box, the most probable
-  // gesture and its probability. OnnxClassifier::Classify's errors.
-  absl::StatusOr<HandCandidate> Classify(const cv::Mat& bgr,
-                                         const cv::Rect2f& box);
+  // gesture and its probability, read as `reading` says.
+  // OnnxClassifier::Classify's errors.
+  absl::StatusOr<HandCandidate> Classify(
+      const cv::Mat& bgr, const cv::Rect2f& box,
+      HandReading reading = HandReading::kAsSeen);
 
   const LoadedDetectorModel& model() const { return network_->model(); }
 
@@ -43,6 +56,7 @@ class GestureClassifier {
 
   std::unique_ptr<OnnxClassifier> network_;
   std::vector<float> probabilities_;  // Reused.
+  std::vector<float> mirrored_;       // Reused.
 };
 
 }  // namespace diverlink::perception

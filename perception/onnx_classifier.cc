@@ -80,7 +80,8 @@ OnnxClassifier::OnnxClassifier(OnnxNetwork network)
       crop_scale_(network_.model().description.crop_scale()) {}
 
 absl::Status OnnxClassifier::Classify(const cv::Mat& bgr, const cv::Rect2f& box,
-                                      std::vector<float>& probabilities) {
+                                      std::vector<float>& probabilities,
+                                      CropView view) {
   if (bgr.empty() || bgr.type() != CV_8UC3) {
     return absl::InvalidArgumentError(
         absl::StrCat(model().description.name(), ": needs a BGR8 image"));
@@ -89,6 +90,7 @@ absl::Status OnnxClassifier::Classify(const cv::Mat& bgr, const cv::Rect2f& box,
     return absl::InvalidArgumentError(
         absl::StrCat(model().description.name(), ": ", s.message()));
   }
+  if (view == CropView::kMirrored) cv::flip(crop_, crop_, 1);
   if (absl::Status s = network_.Forward(crop_); !s.ok()) return s;
   const cv::Mat& out = network_.outputs()[0];
   const size_t n = static_cast<size_t>(model().description.class_names_size());

@@ -40,6 +40,12 @@ namespace diverlink::perception {
 absl::Status CropSquare(const cv::Mat& image, const cv::Rect2f& box,
                         float crop_scale, cv::Mat& crop);
 
+// Which way round a crop goes to the network.
+enum class CropView {
+  kAsSeen,
+  kMirrored,  // Flipped left to right.
+};
+
 class OnnxClassifier {
  public:
   // INVALID_ARGUMENT when the model is not a crop classifier (a detector's
@@ -52,11 +58,12 @@ class OnnxClassifier {
 
   // The probabilities of the model's classes (class_names order, summing
   // to 1 for a soft-max output) for the object in `box` (pixels of `bgr`,
-  // a BGR8 frame). INVALID_ARGUMENT for a bad image or box (CropSquare's
-  // cases), INTERNAL when inference fails; on error `probabilities` is
-  // unchanged.
+  // a BGR8 frame), its crop seen as `view` says. INVALID_ARGUMENT for a
+  // bad image or box (CropSquare's cases), INTERNAL when inference fails;
+  // on error `probabilities` is unchanged.
   absl::Status Classify(const cv::Mat& bgr, const cv::Rect2f& box,
-                        std::vector<float>& probabilities);
+                        std::vector<float>& probabilities,
+                        CropView view = CropView::kAsSeen);
 
   const LoadedDetectorModel& model() const { return network_.model(); }
 

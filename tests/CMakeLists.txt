@@ -116,6 +116,7 @@ set_tests_properties(training_test PROPERTIES TIMEOUT ${training_timeout} FIXTUR
 diverlink_test(onnx_detector_test onnx_detector_test.cc diverlink_perception REQUIRES_FIXTURE training_exports)
 # The crop classifier (the gesture CNN), against the same smoke run.
 diverlink_test(onnx_classifier_test onnx_classifier_test.cc diverlink_perception REQUIRES_FIXTURE training_exports)
+diverlink_test(gesture_classifier_test gesture_classifier_test.cc diverlink_perception diverlink_sim)
 
 # Hand-region selection and the side rule of the gesture pipeline.
 diverlink_test(hand_regions_test hand_regions_test.cc diverlink_perception diverlink_sim)

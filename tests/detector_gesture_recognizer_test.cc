@@ -164,6 +164,20 @@ TEST_F(DetectorGestureRecognizerTest, ClassifierRereadsEachDetectedHand) {
                 cv::FILLED);
   cv::rectangle(frame, cv::Rect(488, 168, 80, 80), cv::Scalar(0, 230, 255),
                 cv::FILLED);
+  // A dark notch on each square's left makes its mirror image another
+  // picture, so the two readings of a box differ.
+  for (int x : {92, 492}) {
+    cv::rectangle(frame, cv::Rect(x, 180, 14, 40), cv::Scalar(60, 60, 60),
+                  cv::FILLED);
+  }
+  DetectorGestureOptions as_seen;
+  as_seen.reading = HandReading::kAsSeen;
+  auto reread_as_seen =
+      DetectorGestureRecognizer::Create(as_seen, *model, *cnn);
+  ASSERT_TRUE(reread_as_seen.ok()) << reread_as_seen.status();
+  auto hands_as_seen = (*reread_as_seen)->Recognize(frame, absl::Now());
+  ASSERT_TRUE(hands_as_seen.ok()) << hands_as_seen.status();
+  ASSERT_EQ(hands_as_seen->size(), 2u);
   auto found = (*detector_only)->Recognize(frame, absl::Now());
   ASSERT_TRUE(found.ok()) << found.status();
   auto hands = (*reread)->Recognize(frame, absl::Now());
@@ -183,11 +197,24 @@ TEST_F(DetectorGestureRecognizerTest, ClassifierRereadsEachDetectedHand) {
                      [&](const ClassDetection& d) { return d.box == h.box; });
     ASSERT_NE(same_box, scored->end());
     EXPECT_GE(same_box->confidence, same_side->confidence);
-    auto cnn_reading = (*classifier)->Classify(frame, h.box);
+    // By default each box is read mirrored as well.
+    auto cnn_reading =
+        (*classifier)->Classify(frame, h.box, HandReading::kWithMirror);
     ASSERT_TRUE(cnn_reading.ok()) << cnn_reading.status();
     EXPECT_EQ(h.gesture, cnn_reading->gesture);
     EXPECT_FLOAT_EQ(h.confidence,
                     same_box->confidence * cnn_reading->confidence);
+    const auto seen =
+        std::find_if(hands_as_seen->begin(), hands_as_seen->end(),
+                     [&](const HandDetection& s) { return s.side == h.side; });
+    ASSERT_NE(seen, hands_as_seen->end());
+    auto seen_reading =
+        (*classifier)->Classify(frame, h.box, HandReading::kAsSeen);
+    ASSERT_TRUE(seen_reading.ok()) << seen_reading.status();
+    EXPECT_EQ(seen->gesture, seen_reading->gesture);
+    EXPECT_FLOAT_EQ(seen->confidence,
+                    same_box->confidence * seen_reading->confidence);
+    EXPECT_NE(seen_reading->confidence, cnn_reading->confidence);
   }
 }
 

@@ -166,6 +166,36 @@ TEST(OnnxClassifierTest, ShippedModelIsCompiledInUnchanged) {
                                      "gesture-detector"));
 }
 
+// The mirrored view of a box is the as-seen view of the mirror image's box.
+// The reference image is the network's input: the box's square is the
+// whole image, so mirroring the image mirrors the crop exactly.
+TEST(OnnxClassifierTest, TheMirroredViewReadsTheMirrorImage) {
+  auto model = LoadBuiltinDetectorModel(kDefaultGestureModel);
+  ASSERT_TRUE(model.ok()) << model.status();
+  auto classifier = OnnxClassifier::Create(*model);
+  ASSERT_TRUE(classifier.ok()) << classifier.status();
+  cv::FileStorage fs(std::string(kShippedDir) + "/reference.yml",
+                     cv::FileStorage::READ);
+  ASSERT_TRUE(fs.isOpened());
+  cv::Mat rgb, bgr, mirror_image;
+  fs["image_rgb"] >> rgb;
+  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+  cv::flip(bgr, mirror_image, 1);
+  const float side =
+      static_cast<float>(bgr.cols) / (*model)->description.crop_scale();
+  const cv::Rect2f box(bgr.cols / 2.0f - side / 2, bgr.rows / 2.0f - side / 2,
+                       side, side);
+  std::vector<float> seen, mirrored, of_mirror_image;
+  ASSERT_TRUE((*classifier)->Classify(bgr, box, seen).ok());
+  ASSERT_TRUE(
+      (*classifier)->Classify(bgr, box, mirrored, CropView::kMirrored).ok());
+  ASSERT_TRUE((*classifier)->Classify(mirror_image, box, of_mirror_image).ok());
+  EXPECT_EQ(mirrored, of_mirror_image);
+  // The network is not mirror-invariant on this image, so the two views
+  // differ and the comparison above tells them apart.
+  EXPECT_GT(cv::norm(cv::Mat(seen), cv::Mat(mirrored), cv::NORM_INF), 1e-6);
+}
+
 TEST(OnnxClassifierTest, SmokeExportMatchesPyTorch) {
   const std::string dir =
       std::string(DIVERLINK_BINARY_DIR) + "/training-smoke/gesture";
