@@ -15,6 +15,7 @@
 //                  region, detector-cnn: [--gesture_model=FILE]
 //                  region:   [--hand_colours=...]
 //                  detector, detector-cnn: [--gesture_detector=FILE]
+//                  detector-cnn: [--noread_mirrored]
 //   diverlink-eval gestures [--pipeline=...] --real=../shared/data/real
 //   diverlink-eval markers --split=val|test [--episodes_per_cell=4]
 //                  [--frames=40] [--out_dir=DIR] [--gesture_model=FILE]
@@ -85,6 +86,11 @@ ABSL_FLAG(int, hold_frames, 10,
 ABSL_FLAG(int, video_sets, 1,
           "gestures: sets of instruction videos, each with other signers "
           "(1-10): more sets, a steadier figure.");
+ABSL_FLAG(bool, read_mirrored, true,
+          "gestures, --pipeline=detector-cnn: the CNN reads each hand's crop "
+          "and its mirror image, as the server does "
+          "(perception/gesture_classifier.h); --noread_mirrored: the crop "
+          "alone.");
 ABSL_FLAG(int, vote_frames, 0,
           "gestures: each hand's gesture is voted over its side's last this "
           "many frames (perception/gesture_vote.h; 1: each frame alone); 0: "
@@ -204,7 +210,10 @@ absl::StatusOr<diverlink::eval::RecognizerFactory> DetectorRecognizers(
     if (!cnn.ok()) return cnn.status();
     reread = *std::move(cnn);
   }
-  const perception::DetectorGestureOptions options;
+  perception::DetectorGestureOptions options;
+  if (!absl::GetFlag(FLAGS_read_mirrored)) {
+    options.reading = perception::HandReading::kAsSeen;
+  }
   // Checked once here rather than by every video.
   if (auto probe = perception::DetectorGestureRecognizer::Create(
           options, *model, reread);
