@@ -108,7 +108,8 @@ void BM_DetectorDecodeAndRecognize(benchmark::State& state) {
 }
 BENCHMARK(BM_DetectorDecodeAndRecognize)->Unit(benchmark::kMillisecond);
 
-// The server's default: the detector's hands re-read by the 32x32 CNN.
+// The server's default: the detector's hands re-read by the 32x32 CNN, each
+// as seen and mirrored (mirror:1, the default) or as seen only (mirror:0).
 void BM_DetectorCnnDecodeAndRecognize(benchmark::State& state) {
   cv::setNumThreads(1);
   auto model = GestureDetector();
@@ -118,10 +119,16 @@ void BM_DetectorCnnDecodeAndRecognize(benchmark::State& state) {
     state.SkipWithError("cannot load the gesture detector or the CNN");
     return;
   }
-  DecodeAndRecognize(
-      state, perception::DetectorGestureRecognizer::Create({}, *model, *cnn));
+  perception::DetectorGestureOptions options;
+  if (state.range(0) == 0) options.reading = perception::HandReading::kAsSeen;
+  DecodeAndRecognize(state, perception::DetectorGestureRecognizer::Create(
+                                options, *model, *cnn));
 }
-BENCHMARK(BM_DetectorCnnDecodeAndRecognize)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DetectorCnnDecodeAndRecognize)
+    ->ArgName("mirror")
+    ->Arg(1)
+    ->Arg(0)
+    ->Unit(benchmark::kMillisecond);
 
 void BM_RegionSelectionOnly(benchmark::State& state) {
   cv::setNumThreads(1);
