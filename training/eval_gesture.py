@@ -1,9 +1,10 @@
 #!/usr/bin/python3
 # SPDX-License-Identifier: Apache-2.0
 """Per-class accuracy and the confusion matrix of a trained gesture CNN
-(weights.pt of train_gesture.py) on truth crops, the served crop rule:
+(weights.pt of train_gesture.py, or an export such as the shipped
+models/gesture-cnn/model.onnx) on truth crops, the served crop rule:
 
-  /usr/bin/python3 training/eval_gesture.py --weights=models/gesture-cnn/weights.pt \\
+  /usr/bin/python3 training/eval_gesture.py --weights=models/gesture-cnn/model.onnx \\
       --data=sim:/data/gesture/val [--held_only] [--json=OUT.json]
 
 --held_only leaves out the hands of transition frames (the shapes between
@@ -20,6 +21,7 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import datasets  # noqa: E402
+import export  # noqa: E402
 import models  # noqa: E402
 import train_gesture as tg  # noqa: E402
 
@@ -44,7 +46,10 @@ def main():
         raise SystemExit(str(e)) from e
     images, labels = tg.load_crops(tg.hands(samples), args.crop_scale)
     model = models.GestureNet(len(tg.GESTURES))
-    model.load_state_dict(torch.load(args.weights))
+    if args.weights.endswith(".onnx"):
+        export.init_from_onnx(model, args.weights, [])
+    else:
+        model.load_state_dict(torch.load(args.weights))
     report = tg.accuracy_report(tg.predict(model, images), labels)
     title = " + ".join(args.data) + (" (held tokens only)" if args.held_only else "")
     tg.print_report(title, report)

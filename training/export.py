@@ -66,16 +66,22 @@ def init_from_onnx(model: nn.Module, path: str, blobs) -> None:
     """Starts `model` from `path`, an export of the same architecture
     (export_onnx), for fine-tuning a model whose weights.pt was not kept.
 
-    The export holds each Conv2d+BatchNorm2d pair folded into one biased
-    convolution. The convolution gets the folded weights, and the batch norm
-    the mean and variance of the convolution's output over `blobs` (NCHW
-    batches of training inputs), with scale and shift chosen so that the
-    pair computes the folded convolution: exactly in eval mode, and up to
-    the batch's statistics in training."""
-    if any(isinstance(m, nn.Linear) for m in model.modules()):
-        raise SystemExit(f"{path}: only a fully convolutional model starts from an export")
+    A model without batch norm (GestureNet) is exported as it is, so each of
+    its parameters is read back from the initializer of the same name
+    (`blobs` is unused). Otherwise the export holds each Conv2d+BatchNorm2d
+    pair folded into one biased convolution. The convolution gets the folded
+    weights, and the batch norm the mean and variance of the convolution's
+    output over `blobs` (NCHW batches of training inputs), with scale and
+    shift chosen so that the pair computes the folded convolution: exactly
+    in eval mode, and up to the batch's statistics in training."""
     graph = onnx.load(path).graph
     tensors = {t.name: onnx.numpy_helper.to_array(t).copy() for t in graph.initializer}
+    if not any(isinstance(m, nn.BatchNorm2d) for m in model.modules()):
+        _load_by_name(model, path, tensors)
+        return
+    if any(isinstance(m, nn.Linear) for m in model.modules()):
+        raise SystemExit(f"{path}: a model with batch norm starts from an export only when "
+                         "it is fully convolutional")
     folded = [[tensors[name] for name in node.input[1:]] for node in graph.node
               if node.op_type == "Conv"]
     pairs = _conv_bn_pairs(model)
@@ -123,6 +129,22 @@ def init_from_onnx(model: nn.Module, path: str, blobs) -> None:
             bn.running_var.copy_(var.float())
             bn.weight.copy_(torch.sqrt(var + bn.eps).float())
             bn.bias.copy_(mean.float() + shifts[bn])
+
+
+def _load_by_name(model: nn.Module, path: str, tensors) -> None:
+    """Copies each of `model`'s parameters from the export's initializer of
+    its name; export_module's wrapper prefixes the names with "0."."""
+    prefix = "0." if hasattr(model, "export_module") else ""
+    with torch.no_grad():
+        for name, value in model.state_dict().items():
+            exported = tensors.get(prefix + name)
+            if exported is None:
+                raise SystemExit(f"{path}: no initializer {prefix + name}: not an export of "
+                                 f"this architecture ({type(model).__name__})")
+            if tuple(exported.shape) != tuple(value.shape):
+                raise SystemExit(f"{path}: {prefix + name} is {tuple(exported.shape)}, "
+                                 f"the model's {tuple(value.shape)}")
+            value.copy_(torch.from_numpy(exported))
 
 
 def served(model: nn.Module) -> nn.Module:

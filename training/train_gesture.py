@@ -295,7 +295,9 @@ def main():
                     help="a wall-clock budget: the learning rate follows it (warm-up, cosine "
                          "decay to 0) instead of the step count, and training stops when it is spent")
     ap.add_argument("--init", default="",
-                    help="start from this state dict (weights.pt of an earlier run) to fine-tune")
+                    help="start from this state dict (weights.pt of an earlier run) to fine-tune, "
+                         "or, when it ends in .onnx, from that export (e.g. the shipped "
+                         "models/gesture-cnn/model.onnx; export.init_from_onnx)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", required=True)
@@ -306,7 +308,9 @@ def main():
     cv2.setNumThreads(args.threads)
     rng = np.random.default_rng(args.seed)
     model = models.GestureNet(len(GESTURES))
-    if args.init:
+    if args.init.endswith(".onnx"):
+        export.init_from_onnx(model, args.init, [])
+    elif args.init:
         model.load_state_dict(torch.load(args.init, map_location="cpu"))
 
     if not 0 <= args.crops_share < 1:

@@ -423,8 +423,27 @@ class InitFromOnnxTest(unittest.TestCase):
             _, path = self.exported(d)
             with self.assertRaisesRegex(SystemExit, r"convolution 9 is \(3, 48, 1, 1\), the model's \(2, 48, 1, 1\)"):
                 export.init_from_onnx(models.CompactNet(2, (64, 48)), path, [torch.rand(1, 3, 48, 64)])
-            with self.assertRaisesRegex(SystemExit, "only a fully convolutional model"):
+            with self.assertRaisesRegex(SystemExit, r"no initializer 0\.features\.0\.weight: "
+                                                    r"not an export of this architecture \(GestureNet\)"):
                 export.init_from_onnx(models.GestureNet(), path, [])
+
+    def test_the_gesture_cnn_starts_from_its_export(self):
+        torch.manual_seed(6)
+        original = models.GestureNet()
+        blob = torch.rand(4, 3, 32, 32)
+        with tempfile.TemporaryDirectory() as d:
+            path = os.path.join(d, "gesture.onnx")
+            export.export_onnx(original, path, ("probabilities",))
+            model = models.GestureNet()
+            export.init_from_onnx(model, path, [])
+            with self.assertRaisesRegex(SystemExit, r"0\.classifier\.4\.weight is \(10, 128\), "
+                                                    r"the model's \(9, 128\)"):
+                export.init_from_onnx(models.GestureNet(9), path, [])
+        for name, value in original.state_dict().items():
+            self.assertTrue(torch.equal(model.state_dict()[name], value), name)
+        got, = export.torch_outputs(model, blob.numpy())
+        want, = export.torch_outputs(original, blob.numpy())
+        self.assertLess(np.abs(got - want).max(), 1e-6)
 
 
 class SmokeRunTest(unittest.TestCase):
