@@ -116,10 +116,14 @@ set_tests_properties(training_test PROPERTIES TIMEOUT ${training_timeout} FIXTUR
 diverlink_test(onnx_detector_test onnx_detector_test.cc diverlink_perception REQUIRES_FIXTURE training_exports)
 # The crop classifier (the gesture CNN), against the same smoke run.
 diverlink_test(onnx_classifier_test onnx_classifier_test.cc diverlink_perception REQUIRES_FIXTURE training_exports)
-diverlink_test(gesture_classifier_test gesture_classifier_test.cc diverlink_perception diverlink_sim)
+# Frames of sim-drawn hands in water, for the gesture pipelines' tests.
+add_library(diverlink_test_hands STATIC water_hands.cc)
+target_include_directories(diverlink_test_hands PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(diverlink_test_hands PUBLIC diverlink_fsm ${OpenCV_LIBS} PRIVATE diverlink_sim diverlink_warnings)
+diverlink_test(gesture_classifier_test gesture_classifier_test.cc diverlink_perception diverlink_test_hands)
 
 # Hand-region selection and the side rule of the gesture pipeline.
-diverlink_test(hand_regions_test hand_regions_test.cc diverlink_perception diverlink_sim)
+diverlink_test(hand_regions_test hand_regions_test.cc diverlink_perception diverlink_test_hands)
 
 # The vote that steadies any recognizer's gestures over a hold.
 diverlink_test(gesture_vote_test gesture_vote_test.cc diverlink_perception)

@@ -14,7 +14,7 @@
 #include "gtest/gtest.h"
 #include "opencv2/core.hpp"
 #include "perception/builtin_models.h"
-#include "sim/hand.h"
+#include "tests/water_hands.h"
 
 namespace diverlink::perception {
 namespace {
@@ -24,20 +24,13 @@ using fsm::Gesture;
 constexpr size_t kLeft = static_cast<size_t>(Gesture::kLeft);
 constexpr size_t kRight = static_cast<size_t>(Gesture::kRight);
 
-// A pool-like frame with one hand of under-water skin colour showing
-// `gesture`, drawn by the sim's model; `box` gets its box.
+// A frame with one hand showing `gesture`; `box` gets its box.
 cv::Mat FrameWithHand(Gesture gesture, cv::Rect2f& box) {
-  cv::Mat radiance(240, 320, CV_32FC3, cv::Scalar(0.55, 0.45, 0.12));
-  cv::Mat mask(240, 320, CV_8U, cv::Scalar(0));
-  sim::HandPose pose;
-  pose.wrist = cv::Point2f(160, 170);
-  pose.palm_width = 36;
-  sim::HandLook look;
-  look.colour = cv::Vec3f(0.30f, 0.40f, 0.42f);
-  box = sim::DrawHand(gesture, pose, look, 1, radiance, mask);
-  cv::Mat bgr;
-  radiance.convertTo(bgr, CV_8UC3, 255);
-  return bgr;
+  std::vector<cv::Rect> boxes;
+  cv::Mat frame = testing::WaterWithHands(
+      cv::Size(320, 240), {{gesture, cv::Point2f(160, 170)}}, 36, &boxes);
+  box = boxes[0];
+  return frame;
 }
 
 class GestureClassifierTest : public ::testing::Test {

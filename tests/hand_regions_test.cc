@@ -19,7 +19,7 @@
 #include "perception/builtin_models.h"
 #include "perception/gesture_recognizer.h"
 #include "perception/region_gesture_recognizer.h"
-#include "sim/hand.h"
+#include "tests/water_hands.h"
 
 namespace diverlink::perception {
 namespace {
@@ -32,26 +32,15 @@ float Iou(const cv::Rect2f& a, const cv::Rect2f& b) {
   return inter / (a.area() + b.area() - inter);
 }
 
-// A pool-like frame (water of hue ~100) with hands of under-water skin
-// colour drawn by the sim's model; returns the hands' boxes.
+// A 640x480 frame of `hands` (gesture, wrist), the first the diver's right
+// hand, the second the left, and so on; `boxes` gets their boxes.
 cv::Mat WaterFrame(const std::vector<std::pair<Gesture, cv::Point2f>>& hands,
                    std::vector<cv::Rect>* boxes, float palm_width = 30) {
-  cv::Mat radiance(480, 640, CV_32FC3, cv::Scalar(0.55, 0.45, 0.12));
-  cv::Mat mask(480, 640, CV_8U, cv::Scalar(0));
+  std::vector<testing::WaterHand> drawn;
   for (size_t i = 0; i < hands.size(); ++i) {
-    sim::HandPose pose;
-    pose.wrist = hands[i].second;
-    pose.palm_width = palm_width;
-    pose.right_hand = i % 2 == 0;
-    sim::HandLook look;
-    look.colour = cv::Vec3f(0.30f, 0.40f, 0.42f);  // Skin, red attenuated.
-    boxes->push_back(sim::DrawHand(hands[i].first, pose, look,
-                                   static_cast<uint8_t>(i + 1), radiance,
-                                   mask));
+    drawn.push_back({hands[i].first, hands[i].second, i % 2 == 0});
   }
-  cv::Mat bgr;
-  radiance.convertTo(bgr, CV_8UC3, 255);
-  return bgr;
+  return testing::WaterWithHands(cv::Size(640, 480), drawn, palm_width, boxes);
 }
 
 HandRegionOptions WaterOptions() {
