@@ -426,6 +426,11 @@ class InitFromOnnxTest(unittest.TestCase):
             with self.assertRaisesRegex(SystemExit, r"no initializer 0\.features\.0\.weight: "
                                                     r"not an export of this architecture \(GestureNet\)"):
                 export.init_from_onnx(models.GestureNet(), path, [])
+            # Its convolutions would be matched in order, its linear layers left out.
+            with_linear = torch.nn.Sequential(torch.nn.Conv2d(3, 2, 1), torch.nn.BatchNorm2d(2),
+                                              torch.nn.Flatten(), torch.nn.Linear(2 * 48 * 64, 1))
+            with self.assertRaisesRegex(SystemExit, "only when it is fully convolutional"):
+                export.init_from_onnx(with_linear, path, [])
 
     def test_the_gesture_cnn_starts_from_its_export(self):
         torch.manual_seed(6)
