@@ -46,10 +46,7 @@ def main():
         raise SystemExit(str(e)) from e
     images, labels = tg.load_crops(tg.hands(samples), args.crop_scale)
     model = models.GestureNet(len(tg.GESTURES))
-    if args.weights.endswith(".onnx"):
-        export.init_from_onnx(model, args.weights, [])
-    else:
-        model.load_state_dict(torch.load(args.weights))
+    export.load_weights(model, args.weights)
     report = tg.accuracy_report(tg.predict(model, images), labels)
     title = " + ".join(args.data) + (" (held tokens only)" if args.held_only else "")
     tg.print_report(title, report)

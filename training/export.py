@@ -131,6 +131,16 @@ def init_from_onnx(model: nn.Module, path: str, blobs) -> None:
             bn.bias.copy_(mean.float() + shifts[bn])
 
 
+def load_weights(model: nn.Module, path: str) -> None:
+    """Loads `model`'s parameters from `path`: a state dict (weights.pt of a
+    run) or, when it ends in .onnx, an export of a model without batch norm
+    (init_from_onnx)."""
+    if path.endswith(".onnx"):
+        init_from_onnx(model, path, [])
+    else:
+        model.load_state_dict(torch.load(path, map_location="cpu"))
+
+
 def _load_by_name(model: nn.Module, path: str, tensors) -> None:
     """Copies each of `model`'s parameters from the export's initializer of
     its name; export_module's wrapper prefixes the names with "0."."""

@@ -308,10 +308,8 @@ def main():
     cv2.setNumThreads(args.threads)
     rng = np.random.default_rng(args.seed)
     model = models.GestureNet(len(GESTURES))
-    if args.init.endswith(".onnx"):
-        export.init_from_onnx(model, args.init, [])
-    elif args.init:
-        model.load_state_dict(torch.load(args.init, map_location="cpu"))
+    if args.init:
+        export.load_weights(model, args.init)
 
     if not 0 <= args.crops_share < 1:
         raise SystemExit("--crops_share must be in [0, 1)")

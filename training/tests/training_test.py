@@ -440,12 +440,17 @@ class InitFromOnnxTest(unittest.TestCase):
             path = os.path.join(d, "gesture.onnx")
             export.export_onnx(original, path, ("probabilities",))
             model = models.GestureNet()
-            export.init_from_onnx(model, path, [])
+            export.load_weights(model, path)
+            state_path = os.path.join(d, "weights.pt")
+            torch.save(original.state_dict(), state_path)
+            from_state = models.GestureNet()
+            export.load_weights(from_state, state_path)
             with self.assertRaisesRegex(SystemExit, r"0\.classifier\.4\.weight is \(10, 128\), "
                                                     r"the model's \(9, 128\)"):
                 export.init_from_onnx(models.GestureNet(9), path, [])
         for name, value in original.state_dict().items():
             self.assertTrue(torch.equal(model.state_dict()[name], value), name)
+            self.assertTrue(torch.equal(from_state.state_dict()[name], value), name)
         got, = export.torch_outputs(model, blob.numpy())
         want, = export.torch_outputs(original, blob.numpy())
         self.assertLess(np.abs(got - want).max(), 1e-6)
